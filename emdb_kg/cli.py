@@ -303,7 +303,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         world_options=dict(_option(text) for text in args.world_option),
         world_modules=tuple(args.world_module),
     )
-    run_benchmark(config, args.out)
+    run_benchmark(config, args.out, workers=args.workers)
     print((Path(args.out) / "table.md").read_text(encoding="utf-8"))
     print(f"wrote {args.out}/curves.png, table.md, table.json, episodes/, emdb/")
     return 0
@@ -450,6 +450,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--seed", type=int, default=0, help="the first run's seed")
     b.add_argument("--methods", default="combined,top-down,ppo,dqn", help="comma-separated methods")
     b.add_argument("--out", default="results/benchmark", help="output folder")
+    b.add_argument(
+        "--workers", type=int, default=1, help="runs at once, in a process pool (default 1)"
+    )
     b.add_argument("--world-module", action="append", default=[], metavar="MODULE")
     b.add_argument("--world-option", action="append", default=[], metavar="KEY=VALUE")
     b.set_defaults(handler=_cmd_benchmark)

@@ -167,3 +167,20 @@ def test_the_benchmark_command(
     assert "sarsa" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="at least one run"):
         BenchmarkConfig(world="taxi", runs=0)
+
+
+def test_a_pool_of_workers_gives_the_same_table(
+    tmp_path: Path, checkout_worlds: dict[str, str]
+) -> None:
+    """Runs in a process pool give the same episodes and the same table as run here."""
+    config = BenchmarkConfig(world="taxi", runs=2, steps=120, methods=("top-down",))
+    here = run_benchmark(config, tmp_path / "here", show_progress=False)
+    pooled = run_benchmark(config, tmp_path / "pool", show_progress=False, workers=2)
+    for table in (here, pooled):
+        for run in table["methods"]["top-down"]["runs"]:
+            run.pop("seconds")
+        table["methods"]["top-down"].pop("seconds")
+    assert pooled == here
+    for seed in (0, 1):
+        name = f"episodes/top-down-seed{seed}.csv"
+        assert (tmp_path / "pool" / name).read_text() == (tmp_path / "here" / name).read_text()

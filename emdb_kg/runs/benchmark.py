@@ -57,6 +57,7 @@ from emdb_kg.errors import ConfigError
 from emdb_kg.loop.world import World
 from emdb_kg.runs.experiments import run_one, write_run
 from emdb_kg.runs.metering import Episode, Meter, MeteredWorld, RunSeries
+from emdb_kg.runs.pool import run_tasks
 from emdb_kg.runs.subgoals import discovered_goals, score_goals
 from emdb_kg.runs.worlds import import_modules, make_world
 
@@ -197,12 +198,33 @@ def _run_peer(
     return train_peer(method, _build(config), seed=seed, budget=config.steps, progress=tick)
 
 
+def _run_job(method: str, config: BenchmarkConfig, seed: int, out: str) -> RunSeries:
+    """One run in a worker (progress is told when it ends): its series, its episodes file."""
+    import torch
+
+    torch.set_num_threads(1)
+    run = _run_method(method, config, seed, Path(out), lambda _steps: None)
+    _write_episodes(run, Path(out) / "episodes" / f"{method}-seed{seed}.csv")
+    return run
+
+
+def _run_method(
+    method: str, config: BenchmarkConfig, seed: int, out: Path, tick: Callable[[int], None]
+) -> RunSeries:
+    if method in EMDB_METHODS:
+        return _run_emdb(method, config, seed, out, tick)
+    return _run_peer(method, config, seed, tick)
+
+
 def run_benchmark(
-    config: BenchmarkConfig, out: str | Path, *, show_progress: bool = True
+    config: BenchmarkConfig, out: str | Path, *, show_progress: bool = True, workers: int = 1
 ) -> dict[str, Any]:
     """Run every method of ``config`` for every seed; write the curves, the table, the runs.
 
-    Returns the table as written to ``table.json``.
+    With ``workers`` > 1 the runs go to a process pool (progress then counts whole
+    runs); every run is a pure function of its method and seed, one torch thread
+    each, so the results do not depend on ``workers``. Returns the table as
+    written to ``table.json``.
     """
     from tqdm import tqdm
 
@@ -216,21 +238,32 @@ def run_benchmark(
                 "the peers (ppo, dqn) need stable-baselines3: pip install -e .[peers], "
                 "or leave them out with --methods combined,top-down"
             ) from exc
+    jobs = [
+        (m, config, config.seed + k, str(folder))
+        for m in config.methods
+        for k in range(config.runs)
+    ]
     series: list[RunSeries] = []
-    total = config.steps * config.runs * len(config.methods)
-    with tqdm(total=total, unit="step", disable=not show_progress, desc=config.world) as bar:
-        for method in config.methods:
-            for k in range(config.runs):
-                seed = config.seed + k
+    with tqdm(
+        total=config.steps * len(jobs), unit="step", disable=not show_progress, desc=config.world
+    ) as bar:
+        if workers > 1:
+
+            def done(run: RunSeries) -> None:
+                bar.update(config.steps)
+                bar.set_postfix_str(f"{run.method} seed {run.seed} done")
+
+            series = run_tasks(_run_job, jobs, workers=workers, done=done)
+        else:
+            for method, _, seed, _ in jobs:
                 bar.set_postfix_str(f"{method} seed {seed}")
                 before = bar.n
-                if method in EMDB_METHODS:
-                    run = _run_emdb(method, config, seed, folder, bar.update)
-                else:
-                    run = _run_peer(method, config, seed, bar.update)
+                run = _run_method(method, config, seed, folder, bar.update)
                 bar.update(max(0, before + config.steps - bar.n))  # a run may stop short
                 series.append(run)
                 _write_episodes(run, folder / "episodes" / f"{method}-seed{seed}.csv")
+    order = {(m, s): i for i, (m, _, s, _) in enumerate(jobs)}
+    series.sort(key=lambda r: order[(r.method, r.seed)])
     table = summarize(series, config)
     (folder / "table.json").write_text(json.dumps(table, indent=2) + "\n", encoding="utf-8")
     (folder / "table.md").write_text(_markdown(table), encoding="utf-8")

@@ -23,8 +23,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ import numpy as np
 from emdb_kg.errors import ConfigError
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.runs.experiments import run_one, write_run
+from emdb_kg.runs.pool import run_tasks
 
 __all__ = ["METHOD_ORDER", "RunSummary", "reproduce", "stable_trial", "summarise", "table2"]
 
@@ -75,52 +75,6 @@ def _run_task(method: str, index: int, seed: int, trials: int, out: str) -> RunS
         result.seconds,
         str(folder),
     )
-
-
-def _run_all(
-    tasks: list[tuple[str, int, int, int, str]],
-    *,
-    workers: int,
-    backend: str,
-    address: str | None,
-    done: Callable[[RunSummary], None],
-) -> list[RunSummary]:
-    results: list[RunSummary] = []
-    if backend == "ray":
-        try:
-            import ray
-        except ImportError as exc:
-            raise ConfigError(
-                "the ray backend needs the 'distributed' extra (pip install ray)"
-            ) from exc
-        if not ray.is_initialized():
-            if address:
-                ray.init(address=address, log_to_driver=False)
-            else:
-                ray.init(num_cpus=workers, log_to_driver=False, include_dashboard=False)
-        remote = ray.remote(num_cpus=1)(_run_task)
-        pending = [remote.remote(*task) for task in tasks]
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            summary = ray.get(ready[0])
-            results.append(summary)
-            done(summary)
-        return results
-    if backend != "process":
-        raise ConfigError(f"unknown backend {backend!r}; choose process or ray")
-    if workers <= 1:
-        for task in tasks:
-            summary = _run_task(*task)
-            results.append(summary)
-            done(summary)
-        return results
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_run_task, *task) for task in tasks]
-        for future in as_completed(futures):
-            summary = future.result()
-            results.append(summary)
-            done(summary)
-    return results
 
 
 def _read_runs(
@@ -262,7 +216,9 @@ def reproduce(
                 bar.update(1)
                 bar.set_postfix_str(f"{summary.method} run {summary.index}")
 
-            results = _run_all(tasks, workers=workers, backend=backend, address=address, done=done)
+            results = run_tasks(
+                _run_task, tasks, workers=workers, backend=backend, address=address, done=done
+            )
         wall = time.perf_counter() - start
 
     by_method = {m: [r for r in results if r.method == m] for m in methods}
