@@ -66,9 +66,12 @@ Success; the env's truncation (``max_steps`` primitive steps); or
 
 ``emdb-kg run --world minigrid:MiniGrid-DoorKey-5x5-v0`` with
 ``--world-option actions=primitive`` for primitive actions, or
-``--world-option macros=go_to_key,pick_up,go_to_door,toggle,go_to_goal``;
-``MiniGridWorld(env_id, actions=..., macros=..., trial_length=..., **make_kwargs)`` from
-Python. :meth:`MiniGridWorld.optimum` is the fewest policy steps to success
+``--world-option macros=go_to_key,pick_up,go_to_door,toggle,go_to_goal``, and
+``--world-option objects=key,door,goal`` to perceive (and offer the macros of)
+object kinds the env may lack, so that tasks share one perception and one set
+of policies and a memory can pass from one to the next (Unlock, then DoorKey);
+``MiniGridWorld(env_id, actions=..., macros=..., objects=..., trial_length=...,
+**make_kwargs)`` from Python. :meth:`MiniGridWorld.optimum` is the fewest policy steps to success
 from the reset state (breadth-first search over the world's policies on a copy
 of the env), :meth:`MiniGridWorld.optimum_primitive` the fewest primitive
 steps.
@@ -96,11 +99,14 @@ __all__ = [
     "ACTION_MODES",
     "MACROS",
     "MACRO_TRIAL_LENGTH",
+    "OBJECTS",
     "PRIMITIVES",
     "MiniGridWorld",
     "make_minigrid_world",
 ]
 
+OBJECTS = ("key", "door", "goal")
+"""The object kinds a MiniGrid world can perceive, in the order of its perception."""
 MACROS = ("go_to_key", "pick_up", "go_to_door", "toggle", "go_to_goal", "drop")
 """Every macro policy, in the order a world lists those its env can use."""
 PRIMITIVES = ("left", "right", "forward", "pickup", "drop", "toggle")
@@ -322,6 +328,11 @@ class MiniGridWorld:
         env: an env id (``MiniGrid-DoorKey-5x5-v0``) or a MiniGrid env.
         actions: ``"macro"`` (planned macro policies) or ``"primitive"``.
         macros: the macro policies to offer (default: every one the env can use).
+        objects: the object kinds the perception and the macros cover, among
+            ``key, door, goal`` (default: those the env holds). Two tasks with
+            the same ``objects`` perceive and act alike, so one's memory can
+            start the other (``--from-memory``); an object the env lacks reads
+            ``dx = dy = 0`` and its macros do nothing.
         trial_length: policy steps per trial at most (default: 20 macro steps,
             or the env's ``max_steps`` with primitive actions).
         kwargs: passed to ``gymnasium.make`` with an id.
@@ -333,6 +344,7 @@ class MiniGridWorld:
         *,
         actions: str = "macro",
         macros: Sequence[str] | None = None,
+        objects: Sequence[str] | None = None,
         trial_length: int | None = None,
         **kwargs: Any,
     ) -> None:
@@ -348,7 +360,15 @@ class MiniGridWorld:
         self.label = env_id + (" (primitive actions)" if actions == "primitive" else "")
         self.env.reset(seed=0)  # a first layout shows which objects the task holds
         grid = unwrapped.grid
-        self.kinds = tuple(k for k in ("key", "door", "goal") if _find(grid, k) is not None)
+        self.present = tuple(k for k in OBJECTS if _find(grid, k) is not None)
+        """The object kinds the env holds."""
+        if objects is not None and (not objects or any(k not in OBJECTS for k in objects)):
+            raise ConfigError(
+                f"objects are a choice among {', '.join(OBJECTS)}, "
+                f"not {', '.join(objects) or 'none'}"
+            )
+        self.kinds = self.present if objects is None else tuple(k for k in OBJECTS if k in objects)
+        """The object kinds perceived (and acted on by the macros)."""
         self.size = (int(grid.width), int(grid.height))
         usable = tuple(m for m in MACROS if _NEEDS[m] in self.kinds)
         if macros is not None:
@@ -400,6 +420,9 @@ class MiniGridWorld:
         values["door_open"] = float(door_obj is not None and bool(door_obj.is_open))
         values["door_locked"] = float(door_obj is not None and bool(door_obj.is_locked))
         for kind in self.kinds:
+            if kind not in self.present:  # a corner no object of the env can be in
+                values[f"{kind}_dx"] = values[f"{kind}_dy"] = 0.0
+                continue
             cell = _find(env.grid, kind) or (x, y)  # a carried (or gone) object is with the agent
             values[f"{kind}_dx"] = (cell[0] - x) / (2 * (width - 1)) + 0.5
             values[f"{kind}_dy"] = (cell[1] - y) / (2 * (height - 1)) + 0.5
@@ -519,7 +542,7 @@ class MiniGridWorld:
             ("door", "door_open", "The door open"),
             ("goal", "at_goal", "At the goal"),
         ]
-        present = [(fact, label) for kind, fact, label in chain if kind in self.kinds]
+        present = [(fact, label) for kind, fact, label in chain if kind in self.present]
         return [
             KnownSubgoal(fact, label, _fact(self.facts, fact), terminal=i == len(present) - 1)
             for i, (fact, label) in enumerate(present)
@@ -564,11 +587,20 @@ class MiniGridWorld:
 
 
 def make_minigrid_world(
-    arg: str | None = None, *, trials: int, actions: str = "macro", macros: str | None = None
+    arg: str | None = None,
+    *,
+    trials: int,
+    actions: str = "macro",
+    macros: str | None = None,
+    objects: str | None = None,
 ) -> MiniGridWorld:
-    """The registered world ``minigrid:ENV_ID``; options ``actions=primitive`` and
-    ``macros=go_to_key,pick_up,...`` (a subset of the macro policies)."""
+    """The registered world ``minigrid:ENV_ID``; options ``actions=primitive``,
+    ``macros=go_to_key,pick_up,...`` (a subset of the macro policies) and
+    ``objects=key,door,goal`` (the object kinds perceived)."""
     if not arg:
         raise ConfigError("name the env: --world minigrid:MiniGrid-DoorKey-5x5-v0")
-    chosen = None if macros is None else [m.strip() for m in macros.split(",") if m.strip()]
-    return MiniGridWorld(arg, actions=actions, macros=chosen)
+
+    def listed(text: str | None) -> list[str] | None:
+        return None if text is None else [m.strip() for m in text.split(",") if m.strip()]
+
+    return MiniGridWorld(arg, actions=actions, macros=listed(macros), objects=listed(objects))

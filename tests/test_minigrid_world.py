@@ -11,7 +11,7 @@ import pytest
 
 from emdb_kg import World
 from emdb_kg.config import preset
-from emdb_kg.errors import ConfigError
+from emdb_kg.errors import ConfigError, InputError
 from emdb_kg.loop.world import check_world
 from emdb_kg.runs.checkpoint import checkpoint_folders
 from emdb_kg.runs.experiments import resume_run, run_one
@@ -243,3 +243,40 @@ def test_leaving_drop_out_of_the_primitive_search_keeps_the_optimum() -> None:
         world.reset(trial, missions=ALL)
         full = _Search(world.env.unwrapped).fewest(every_action, 250)
         assert full is not None and world.optimum_primitive() == full
+
+
+def test_tasks_with_the_same_objects_perceive_and_act_alike() -> None:
+    """Unlock perceiving key, door and goal has DoorKey's values and policies; the goal it
+    lacks reads 0, its macro does nothing, and its own sub-goals stay Unlock's."""
+    unlock = make_minigrid_world("MiniGrid-Unlock-v0", trials=1, objects="key,door,goal")
+    doorkey = make_minigrid_world(DOORKEY, trials=1)
+    assert unlock.perception_names == doorkey.perception_names
+    assert unlock.policy_names == doorkey.policy_names
+    unlock.seed(np.random.SeedSequence(3))
+    start = unlock.reset(1, missions=ALL).perception
+    goal = [unlock.perception_names.index(n) for n in ("goal_dx", "goal_dy")]
+    assert start[goal].tolist() == [0.0, 0.0]
+    assert not unlock.facts(start[None])["at_goal"][0]
+    after = unlock.step(unlock.policy_names.index("go_to_goal"))
+    assert unlock.last_primitive_steps == 0 and np.array_equal(after.perception, start)
+    assert [(k.name, k.terminal) for k in unlock.known_subgoals()] == [
+        ("carrying_key", False), ("door_open", True),
+    ]  # fmt: skip
+    with pytest.raises(ConfigError, match="objects are a choice"):
+        make_minigrid_world(DOORKEY, trials=1, objects="key,lava")
+
+
+def test_a_memory_passes_to_a_task_that_perceives_alike(tmp_path: Path) -> None:
+    """A memory learned in Unlock starts DoorKey when both perceive the same objects; from
+    a world that perceives otherwise it is refused in one line."""
+    source = tmp_path / "unlock"
+    world = make_minigrid_world("MiniGrid-Unlock-v0", trials=15, objects="key,door,goal")
+    run_one(preset("top-down"), 0, trials=15, world=world, folder=source, checkpoint_every=15)
+    carried = run_one(
+        preset("top-down"), 0, trials=5, world=WORLDS["doorkey-5x5"](), from_memory=source
+    )
+    assert len(carried.trials) == 5 and carried.memory.validate().conforms
+    learned = run_one(preset("top-down"), 0, trials=15, world=WORLDS["unlock"]())
+    assert len(learned.bank or []) > 0
+    with pytest.raises(InputError, match=r"perceives agent_x.*this one perceives"):
+        run_one(preset("top-down"), 0, trials=5, world=WORLDS["unlock"](), from_memory=source)

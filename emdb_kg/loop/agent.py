@@ -146,14 +146,18 @@ class Agent:
     def _setup_memory(self) -> None:
         """Write the innate nodes (policies, the world model, needs, drives) where missing.
 
-        A memory carried over from an earlier run keeps its nodes; only the
-        drives this method adds are written.
+        A memory carried over from an earlier run keeps its nodes; only what
+        this world and method add is written (a new task's world model, a policy
+        or drive the earlier one lacked). The C-Nodes of an earlier world model
+        keep counting: a C-Node's world-model factor is 1 for every world model
+        (with one world per run, as in the reference, that is the current one).
         """
         cfg = self.config
         ltm = self.ltm
         if not ltm.exists(self.world_model):
             for name in self.domain:
-                ltm.add_policy(name)
+                if not ltm.exists(ltm.iri("policy", name)):
+                    ltm.add_policy(name)
             ltm.add_world_model(self.world.name, label=self.world.label)
         needs: list[tuple[str, float, Mission | None]] = [
             (m.name, cfg.mission_weight, m) for m in self.missions
@@ -453,6 +457,8 @@ class Agent:
             "internal": {name: p.state_dict() for name, p in self.internal.items()},
             "counts": dict(self._counts),
             "world": self.world.state_dict(),
+            "perception": list(self.world.perception_names),
+            "policies": list(self.domain),
         }
 
     def load_state_dict(self, state: dict[str, Any], bank: dict[str, Any]) -> None:

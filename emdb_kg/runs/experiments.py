@@ -117,11 +117,26 @@ def run_one(
         earlier = latest_checkpoint(from_memory, warn=_warn)
         if earlier is None:
             raise InputError(f"no usable checkpoint in {from_memory}")
+        _check_fits(earlier.state["agent"], world, from_memory)
         ltm = _load_memory(earlier, ltm, run_id=str(earlier.state["agent"]["run_id"]))
     agent = Agent(config, world, seed=seed, ltm=ltm, run_id=run_id or f"{config.name}-{seed}")
     if earlier is not None:
         agent.adopt_memory(earlier.bank, iteration=int(earlier.state["agent"]["iteration"]))
     return _run(agent, trials, spec, progress, folder, checkpoint_every, keep_checkpoints, stop)
+
+
+def _check_fits(state: dict[str, Any], world: World, source: str | Path) -> None:
+    """Refuse a memory learned in a world that perceived or acted otherwise than ``world``."""
+    for key, names, verb in (
+        ("perception", world.perception_names, "perceives"),
+        ("policies", world.policy_names, "acts with"),
+    ):
+        theirs = state.get(key)
+        if theirs is not None and list(theirs) != list(names):
+            raise InputError(
+                f"the memory in {source} comes from a world that {verb} {', '.join(theirs)}; "
+                f"this one {verb} {', '.join(names)} (give both the same perception and policies)"
+            )
 
 
 def resume_run(
