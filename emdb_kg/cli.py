@@ -302,6 +302,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         methods=tuple(m.strip() for m in args.methods.split(",") if m.strip()),
         world_options=dict(_option(text) for text in args.world_option),
         world_modules=tuple(args.world_module),
+        from_memory=args.from_memory,
     )
     run_benchmark(config, args.out, workers=args.workers)
     print((Path(args.out) / "table.md").read_text(encoding="utf-8"))
@@ -452,6 +453,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="results/benchmark", help="output folder")
     b.add_argument(
         "--workers", type=int, default=1, help="runs at once, in a process pool (default 1)"
+    )
+    b.add_argument(
+        "--from-memory",
+        metavar="FOLDER",
+        help="an earlier benchmark's output: each e-MDB run starts from the memory "
+        "its method and seed left there",
     )
     b.add_argument("--world-module", action="append", default=[], metavar="MODULE")
     b.add_argument("--world-option", action="append", default=[], metavar="KEY=VALUE")

@@ -184,3 +184,27 @@ def test_a_pool_of_workers_gives_the_same_table(
     for seed in (0, 1):
         name = f"episodes/top-down-seed{seed}.csv"
         assert (tmp_path / "pool" / name).read_text() == (tmp_path / "here" / name).read_text()
+
+
+def test_a_benchmark_starts_from_an_earlier_ones_memories(
+    tmp_path: Path, checkout_worlds: dict[str, str]
+) -> None:
+    """Unlock's e-MDB runs leave their memories; DoorKey's runs start from them (the same
+    method and seed) and report their first episodes."""
+    objects = {"objects": "key,door,goal"}
+    source = BenchmarkConfig(
+        world="minigrid:MiniGrid-Unlock-v0", runs=1, steps=200, methods=("top-down",),
+        world_options=objects,
+    )  # fmt: skip
+    run_benchmark(source, tmp_path / "unlock", show_progress=False)
+    config = BenchmarkConfig(
+        world=DOORKEY, runs=1, steps=150, methods=("top-down",), world_options=objects,
+        from_memory=str(tmp_path / "unlock"),
+    )  # fmt: skip
+    table = run_benchmark(config, tmp_path / "doorkey", show_progress=False)
+    assert table["from_memory"] == str(tmp_path / "unlock")
+    assert table["methods"]["top-down"]["first_success_rate"]["mean"] is not None
+    assert "started from its memory" in (tmp_path / "doorkey" / "table.md").read_text()
+    memory = LongTermMemory.load(tmp_path / "doorkey" / "emdb" / "top-down" / "seed-0" / "ltm.ttl")
+    models = memory.query("SELECT ?m WHERE { ?m a emdb:WorldModel }")
+    assert len(models) == 2 and memory.validate().conforms

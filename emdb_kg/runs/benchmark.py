@@ -97,6 +97,9 @@ class BenchmarkConfig:
     """Episodes of the table's "last episodes" and of the rolling success rate."""
     smooth: int = 50
     """Episodes of the curves' moving average."""
+    from_memory: str | None = None
+    """An earlier benchmark's folder: each e-MDB run starts from the memory its method and
+    seed left there (``emdb/<method>/seed-<S>``) instead of an empty one (transfer)."""
 
     def __post_init__(self) -> None:
         if self.runs < 1 or self.steps < 1:
@@ -156,6 +159,10 @@ def _run_emdb(
         tick(meter.charged - told)
         told = meter.charged
 
+    folder = out / "emdb" / method / f"seed-{seed}"
+    source = None
+    if config.from_memory is not None:
+        source = Path(config.from_memory) / "emdb" / method / f"seed-{seed}"
     start = time.perf_counter()
     result = run_one(
         preset(method),
@@ -164,10 +171,14 @@ def _run_emdb(
         world=MeteredWorld(world, meter),
         progress=progress,
         stop=lambda _record: meter.spent,
+        folder=folder,
+        checkpoint_every=config.steps,  # one checkpoint, at the end: a later task's start
+        keep_checkpoints=1,
+        from_memory=source,
     )
     seconds = time.perf_counter() - start
     meter.close()
-    folder = write_run(result, out / "emdb" / method / f"seed-{seed}")
+    write_run(result, folder)
     from emdb_kg.viz import goal_tree_html
 
     goal_tree_html(
@@ -264,7 +275,7 @@ def run_benchmark(
                 _write_episodes(run, folder / "episodes" / f"{method}-seed{seed}.csv")
     order = {(m, s): i for i, (m, _, s, _) in enumerate(jobs)}
     series.sort(key=lambda r: order[(r.method, r.seed)])
-    table = summarize(series, config)
+    table = summarize(series, config, _build(config).policy_names)
     (folder / "table.json").write_text(json.dumps(table, indent=2) + "\n", encoding="utf-8")
     (folder / "table.md").write_text(_markdown(table), encoding="utf-8")
     plot_curves(series, folder / "curves.png", config=config)
@@ -273,13 +284,14 @@ def run_benchmark(
 
 def _write_episodes(run: RunSeries, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    names = [f.name for f in fields(Episode)]
+    names = [f.name for f in fields(Episode) if f.name != "uses"]
     with path.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["episode", *names])
+        writer.writerow(["episode", *names, "uses"])
         for i, episode in enumerate(run.episodes, start=1):
             row = asdict(episode)
-            writer.writerow([i, *("" if row[n] is None else int(row[n]) for n in names)])
+            uses = " ".join(f"{p}:{n}" for p, n in sorted(episode.uses.items()))
+            writer.writerow([i, *("" if row[n] is None else int(row[n]) for n in names), uses])
 
 
 # ---------------------------------------------------------------- the table
@@ -290,8 +302,14 @@ def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(kept)) if kept else None
 
 
-def _run_figures(run: RunSeries, window: int) -> dict[str, Any]:
+def _run_figures(run: RunSeries, window: int, policy_names: Sequence[str]) -> dict[str, Any]:
     last = run.episodes[-window:]
+    first = run.episodes[:window]
+    decisions = sum(e.policy_steps for e in last)
+    uses: dict[int, int] = {}
+    for e in last:
+        for p, n in e.uses.items():
+            uses[p] = uses.get(p, 0) + n
     won = [e for e in last if e.success]
     ratios = [e.primitive_steps / e.optimum_primitive for e in won if e.optimum_primitive]
     policy_ratios = [e.policy_steps / e.optimum for e in won if e.optimum]
@@ -305,7 +323,15 @@ def _run_figures(run: RunSeries, window: int) -> dict[str, Any]:
         "last_oracle_ratio": _mean(ratios),
         "last_policy_oracle_ratio": _mean(policy_ratios),
         "last_success_rate": _mean([float(e.success) for e in last]),
+        "first_primitive_per_episode": _mean([e.primitive_steps for e in first]),
+        "first_policy_per_episode": _mean([e.policy_steps for e in first]),
+        "first_success_rate": _mean([float(e.success) for e in first]),
         "steps_to_95": steps_to_success(run.episodes, window=window),
+        "last_idle_share": sum(e.idle_steps for e in last) / decisions if decisions else None,
+        "last_policy_share": {
+            name: uses.get(p, 0) / decisions if decisions else None
+            for p, name in enumerate(policy_names)
+        },
         "seconds": run.seconds,
         "goals": run.goals,
     }
@@ -319,11 +345,13 @@ def _spread(values: Sequence[float | None]) -> dict[str, float | None]:
     return {"mean": float(kept.mean()), "sd": sd}
 
 
-def summarize(series: Sequence[RunSeries], config: BenchmarkConfig) -> dict[str, Any]:
+def summarize(
+    series: Sequence[RunSeries], config: BenchmarkConfig, policy_names: Sequence[str]
+) -> dict[str, Any]:
     """The table: each run's figures and, per method, their mean and sd over the runs."""
     methods: dict[str, Any] = {}
     for method in config.methods:
-        runs = [_run_figures(r, config.window) for r in series if r.method == method]
+        runs = [_run_figures(r, config.window, policy_names) for r in series if r.method == method]
         if not runs:
             continue
         row: dict[str, Any] = {"runs": runs}
@@ -334,11 +362,18 @@ def summarize(series: Sequence[RunSeries], config: BenchmarkConfig) -> dict[str,
             "last_oracle_ratio",
             "last_policy_oracle_ratio",
             "last_success_rate",
+            "first_primitive_per_episode",
+            "first_policy_per_episode",
+            "first_success_rate",
             "steps_to_95",
             "seconds",
         ):
             row[key] = _spread([r[key] for r in runs])
         row["reached_95"] = sum(r["steps_to_95"] is not None for r in runs)
+        row["last_idle_share"] = _spread([r["last_idle_share"] for r in runs])
+        row["last_policy_share"] = {
+            name: _spread([r["last_policy_share"][name] for r in runs]) for name in policy_names
+        }
         scored = [r["goals"] for r in runs if r["goals"] is not None]
         if scored:
             row["discovered_goals"] = _spread([g["discovered"] for g in scored])
@@ -352,6 +387,8 @@ def summarize(series: Sequence[RunSeries], config: BenchmarkConfig) -> dict[str,
         "steps": config.steps,
         "seeds": [config.seed + k for k in range(config.runs)],
         "window": config.window,
+        "from_memory": config.from_memory,
+        "policies": list(policy_names),
         "cpu": cpu_name(),
         "methods": methods,
     }
@@ -389,6 +426,37 @@ def _markdown(table: Mapping[str, Any]) -> str:
             f"| {_cell(row['last_success_rate'])} | {reached} | {_cell(row['seconds'], 1)} "
             f"| {_cell(row.get('discovered_goals'), 1)} | {_cell(row.get('precision'))} "
             f"| {_cell(row.get('recall'))} |"
+        )
+    origin = table.get("from_memory")
+    lines += [
+        "",
+        f"First {window} episodes of each run"
+        + (f", every e-MDB run started from its memory in `{origin}`:" if origin else ":"),
+        "",
+        "| method | primitive steps / episode | policy steps / episode | success rate |",
+        "|---|---|---|---|",
+    ]
+    for method, row in table["methods"].items():
+        lines.append(
+            f"| {method} | {_cell(row['first_primitive_per_episode'])} "
+            f"| {_cell(row['first_policy_per_episode'])} | {_cell(row['first_success_rate'])} |"
+        )
+    policies = table["policies"]
+    lines += [
+        "",
+        f"Where the policy steps go, last {window} episodes (share of each method's policy "
+        "steps; idle: steps that moved nothing, a macro with nothing to do):",
+        "",
+        "| method | " + " | ".join(policies) + " | idle |",
+        "|---|" + "---|" * (len(policies) + 1),
+    ]
+    for method, row in table["methods"].items():
+        shares = [row["last_policy_share"][p]["mean"] for p in policies]
+        idle = row["last_idle_share"]["mean"]
+        lines.append(
+            f"| {method} | "
+            + " | ".join("-" if v is None else f"{100 * v:.0f} %" for v in [*shares, idle])
+            + " |"
         )
     lines += [
         "",

@@ -46,6 +46,10 @@ class Episode:
     """The fewest primitive steps to success from its start."""
     spent: int = 0
     """The run's budget spent when it ended (the x of the learning curves)."""
+    idle_steps: int = 0
+    """Policy steps that took no primitive step (a macro with nothing to do)."""
+    uses: dict[int, int] = dataclasses.field(default_factory=dict)
+    """Policy steps by policy number."""
 
 
 def primitive_steps(world: object) -> int:
@@ -87,8 +91,9 @@ class Meter:
             primitive = policy  # each policy step is one primitive step
         self.current = Episode(optimum=policy, optimum_primitive=primitive)
 
-    def count(self, world: object) -> int:
-        """Count the step ``world`` just took; returns its primitive steps."""
+    def count(self, world: object, policy: int | None = None) -> int:
+        """Count the step ``world`` just took (with policy number ``policy``); returns its
+        primitive steps."""
         steps = primitive_steps(world)
         self.primitive += steps
         self.policy += 1
@@ -96,6 +101,9 @@ class Meter:
         if self.current is not None:
             self.current.primitive_steps += steps
             self.current.policy_steps += 1
+            self.current.idle_steps += steps == 0
+            if policy is not None:
+                self.current.uses[policy] = self.current.uses.get(policy, 0) + 1
         return steps
 
     def finish(self, success: bool) -> None:
@@ -154,7 +162,7 @@ class MeteredWorld:
     def step(self, policy: int) -> StepOutcome:
         """Step the wrapped world and count; at the budget, end the trial under way."""
         outcome = self.world.step(policy)
-        self.meter.count(self.world)
+        self.meter.count(self.world, policy)
         if outcome.terminal or outcome.truncated:
             self.meter.finish(outcome.terminal)
         elif self.meter.spent:

@@ -81,7 +81,7 @@ class WorldEnv(gym.Env[np.ndarray, np.int64]):
         """One of the world's policies; reward 1 at the terminal mission."""
         outcome = self.world.step(int(action))
         self.steps += 1
-        primitive = self.meter.count(self.world)
+        primitive = self.meter.count(self.world, int(action))
         terminated = bool(outcome.terminal)
         truncated = not terminated and (outcome.truncated or self.steps >= self.world.trial_length)
         if terminated or truncated:
