@@ -334,3 +334,57 @@ def test_a_network_deeper_than_the_kernel_takes_trains_with_the_reference(
         event.run(perception._AdamRun), event.run(fused_training.FusedAdamRun), strict=True
     ):
         assert torch.equal(a, b)
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    classes=st.integers(1, 9),
+    states=st.integers(1, 130),
+    widths=st.sampled_from([(10, 128, 64, 32, 1), (6, 16, 1), (3, 32, 48, 16, 1), (5, 20, 7, 1)]),
+    seed=st.integers(0, 2**16),
+)
+def test_the_fused_forward_matches_torchs(
+    classes: int, states: int, widths: tuple[int, ...], seed: int
+) -> None:
+    """The native forward gives torch's logits within float rounding, and a class's logits
+    the same bits alone, among others, or picked by index."""
+    if not fused_training.available():
+        pytest.skip("no C++ compiler here")
+    pair = [
+        perception.TorchMLP(
+            PerceptionConfig(input_dim=widths[0], hidden=widths[1:-1], kernel=kernel)
+        )
+        for kernel in ("fused", "reference")
+    ]
+    generator = torch.Generator().manual_seed(seed)
+    for k in range(classes):
+        for model in pair:
+            model.add_class(seed + k)
+    for ours, theirs in zip(pair[0]._layers, pair[1]._layers, strict=True):
+        theirs.copy_(torch.randn(theirs.shape, generator=generator) * 0.4)
+        ours.copy_(theirs)
+    x = np.random.default_rng(seed).random((states, widths[0]), dtype=np.float32)
+    fused, reference = (model.logits(x) for model in pair)
+    assert fused.shape == reference.shape == (classes, states)
+    scale = max(1.0, float(np.abs(reference).max()))
+    assert np.abs(fused - reference).max() <= 2e-6 * scale * widths[1]
+    last = np.array([classes - 1])
+    assert np.array_equal(pair[0].logits(x, last), fused[last])
+    assert np.array_equal(pair[0].logits(x[-1:], last), fused[last][:, -1:])
+
+
+def test_a_bank_that_grows_reads_its_new_layers() -> None:
+    """The native forward follows the bank's storage when it is reallocated."""
+    if not fused_training.available():
+        pytest.skip("no C++ compiler here")
+    model = perception.TorchMLP(PerceptionConfig())
+    x = np.random.default_rng(0).random((3, 10), dtype=np.float32)
+    seen = []
+    for k in range(9):  # past two doublings of the capacity
+        model.add_class(k)
+        seen.append(model.logits(x))
+    reference = perception.TorchMLP(PerceptionConfig(kernel="reference"))
+    for k in range(9):
+        reference.add_class(k)
+    assert np.allclose(seen[-1], reference.logits(x), atol=1e-5)
+    assert all(np.array_equal(a, seen[-1][: len(a)]) for a in seen)

@@ -520,6 +520,72 @@ int emdb_train_event(int n_layers, const int64_t* dims, int64_t k, int64_t P, fl
     return 0;
 }
 
+// The logits of k classes at S states, out (k, S): for each class on its own,
+// h_l = relu(h_{l-1} @ W_l + b_l) and z = h_top . w_out + b_out, straight from the
+// bank's per-layer storage (layer l of class c at layers[2(l-1)] + c * n[l-1] * n[l],
+// its bias at layers[2l-1] + c * n[l]). Every hidden width must be a multiple of 16
+// (the vectors need no padding then); classes (k,) picks the classes, null: 0..k-1.
+// A class's logits do not depend on the other classes or on S's chunking.
+// Returns 0, or a negative code for arguments that do not fit.
+int emdb_logits(int n_layers, const int64_t* dims, const int64_t* layers, int64_t k,
+                const int64_t* classes, int64_t S, const float* x, float* out) {
+    if (n_layers < 1 || n_layers > kMaxLayers || dims[n_layers] != 1) return -1;
+    int64_t widest = 1;
+    for (int l = 1; l < n_layers; ++l) {
+        if (dims[l] < 1 || dims[l] % kLanes != 0) return -2;
+        if (dims[l] > widest) widest = dims[l];
+    }
+    constexpr int64_t kChunk = 48;  // states at a time: two hidden blocks stay in L1/L2
+    static thread_local float* work = nullptr;
+    static thread_local int64_t have = 0;
+    const int64_t need = 2 * kChunk * widest;
+    if (have < need) {
+        std::free(work);
+        work = static_cast<float*>(std::aligned_alloc(64, sizeof(float) * padded(need)));
+        have = work ? padded(need) : 0;
+        if (!work) return -3;
+    }
+    const int L = n_layers;
+    const int64_t D = dims[0];
+    for (int64_t j = 0; j < k; ++j) {
+        const int64_t c = classes ? classes[j] : j;
+        const float* w_out = reinterpret_cast<const float*>(layers[2 * (L - 1)]) + c * dims[L - 1];
+        const float b_out = reinterpret_cast<const float*>(layers[2 * L - 1])[c];
+        for (int64_t s0 = 0; s0 < S; s0 += kChunk) {
+            const int64_t rows = S - s0 < kChunk ? S - s0 : kChunk;
+            const float* h = x + s0 * D;
+            int64_t lda = D;
+            float* next = work;
+            for (int l = 1; l < L; ++l) {
+                const float* W = reinterpret_cast<const float*>(layers[2 * (l - 1)]) +
+                                 c * dims[l - 1] * dims[l];
+                const float* b = reinterpret_cast<const float*>(layers[2 * l - 1]) + c * dims[l];
+                gemm<kRelu, true>(rows, dims[l - 1], dims[l] / kLanes, h, lda, 1, W, dims[l],
+                                  next, dims[l], b, nullptr, 0);
+                h = next;
+                lda = dims[l];
+                next = next == work ? work + kChunk * widest : work;
+            }
+            const int64_t top = dims[L - 1];
+            for (int64_t i = 0; i < rows; ++i) {
+                float z;
+                if (L > 1) {
+                    vf acc{};
+                    for (int64_t q = 0; q < top; q += kLanes) {
+                        acc += load(h + i * top + q) * load(w_out + q);
+                    }
+                    z = hsum(acc);
+                } else {
+                    z = 0.0f;
+                    for (int64_t q = 0; q < top; ++q) z += h[i * top + q] * w_out[q];
+                }
+                out[j * S + s0 + i] = z + b_out;
+            }
+        }
+    }
+    return 0;
+}
+
 }  // extern "C"
 
 // ---------------------------------------------------------------- benchmark

@@ -60,13 +60,14 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 
 if TYPE_CHECKING:
     from emdb_kg.perception.config import PerceptionConfig
     from emdb_kg.perception.mlp import _Layout
 
-__all__ = ["KERNELS", "FusedAdamRun", "available", "library", "use_fused"]
+__all__ = ["KERNELS", "FusedAdamRun", "FusedLogits", "available", "library", "use_fused"]
 
 KERNELS = ("fused", "reference")
 """The training kernels ``PerceptionConfig.kernel`` names."""
@@ -186,6 +187,9 @@ def library() -> ctypes.CDLL | None:
         *(ctypes.c_double,) * 4,
     ]
     fn.restype = ctypes.c_int
+    # n_layers, dims, layers (addresses), k, classes, S, x, out
+    lib.emdb_logits.argtypes = [ctypes.c_int, ptr, ptr, i64, ptr, i64, ptr, ptr]
+    lib.emdb_logits.restype = ctypes.c_int
     return lib
 
 
@@ -206,6 +210,58 @@ def _ptr(t: torch.Tensor, dtype: torch.dtype, name: str) -> ctypes.c_void_p:
     if t.dtype != dtype or not t.is_contiguous() or t.device.type != "cpu":
         raise ValueError(f"{name} must be a contiguous CPU {dtype} tensor")
     return ctypes.c_void_p(t.data_ptr())
+
+
+class FusedLogits:
+    """The bank's batched forward as one native call (``emdb_logits`` in ``fused.cpp``).
+
+    Reads the per-layer tensors of the bank (``layers``: ``[W1, b1, ...]``,
+    (capacity, fan_in, fan_out) and (capacity, 1, fan_out), contiguous) in
+    place; each class is evaluated on its own, so its logits are the same bits
+    alone as among others. A forward through torch costs ~5 calls per layer and
+    grows with the classes by its dispatch; this one costs one call and the
+    arithmetic. Used only where every hidden width is a multiple of 16
+    (:meth:`fits`); it rounds otherwise than torch's ``baddbmm`` (the same
+    kernel as the training's, so inference and training agree with each other).
+    """
+
+    def __init__(self, dims: Sequence[int], layers: Sequence[torch.Tensor]) -> None:
+        self.dims = torch.tensor(list(dims), dtype=torch.int64)
+        for t in layers:
+            _ptr(t, torch.float32, "a layer")
+        self._layers = layers  # kept alive: the addresses below point into them
+        self._addresses = torch.tensor([t.data_ptr() for t in layers], dtype=torch.int64)
+
+    @staticmethod
+    def fits(dims: Sequence[int]) -> bool:
+        """Whether a network of these widths can be evaluated here."""
+        return len(dims) - 1 <= MAX_LAYERS and all(d % 16 == 0 for d in dims[1:-1])
+
+    def __call__(self, states: np.ndarray, count: int, indices: np.ndarray | None) -> np.ndarray:
+        """The logits (n, B) of the first ``count`` classes (or of ``indices``) at ``states``
+        (B, D) float32."""
+        lib = library()
+        if lib is None:
+            raise RuntimeError("the fused kernel is unavailable (see the warning)")
+        x = np.ascontiguousarray(states, dtype=np.float32)
+        picked = None if indices is None else np.ascontiguousarray(indices, dtype=np.int64)
+        n = count if picked is None else picked.shape[0]
+        out = np.empty((n, x.shape[0]), dtype=np.float32)
+        if n == 0 or x.shape[0] == 0:
+            return out
+        code = lib.emdb_logits(
+            len(self.dims) - 1,
+            ctypes.c_void_p(self.dims.data_ptr()),
+            ctypes.c_void_p(self._addresses.data_ptr()),
+            n,
+            None if picked is None else picked.ctypes.data_as(ctypes.c_void_p),
+            x.shape[0],
+            x.ctypes.data_as(ctypes.c_void_p),
+            out.ctypes.data_as(ctypes.c_void_p),
+        )
+        if code != 0:
+            raise ValueError(f"the fused forward refused its arguments (code {code})")
+        return out
 
 
 class FusedAdamRun:

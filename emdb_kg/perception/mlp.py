@@ -327,6 +327,10 @@ class TorchMLP:
         self._adam_steps = torch.zeros(0, dtype=_DTYPE)
         self._generators: list[torch.Generator] = []
         self._views: list[torch.Tensor] | None = None
+        self._fused_forward = fused.use_fused(config.kernel) and fused.FusedLogits.fits(
+            config.layer_dims
+        )
+        self._forward: fused.FusedLogits | None = None
 
     def __len__(self) -> int:
         """The number of classes K."""
@@ -345,6 +349,7 @@ class TorchMLP:
         self._adam_steps = grown(self._adam_steps, capacity, k)
         self._capacity = capacity
         self._views = None
+        self._forward = None  # it reads the old tensors
 
     def add_class(self, seed: int) -> int:
         """Add a class with Glorot-uniform weights and zero biases drawn from ``seed``."""
@@ -374,7 +379,13 @@ class TorchMLP:
     # ------------------------------------------------------------ evaluation
 
     def logits(self, states: np.ndarray, indices: np.ndarray | None = None) -> np.ndarray:
-        """The networks' logits, in chunks of a fixed number of states (see ``_CHUNK_STATES``)."""
+        """The networks' logits (K or len(indices), B) at ``states`` (B, D): with the fused
+        kernel in one native call, else through torch in chunks of a fixed number of
+        states (see ``_CHUNK_STATES``)."""
+        if self._forward is None and self._fused_forward:
+            self._forward = fused.FusedLogits(self.config.layer_dims, self._layers)
+        if self._forward is not None:
+            return self._forward(states, self._k, indices)
         x = torch.from_numpy(states)
         threads = torch.get_num_threads()  # _one_thread, inlined: the loop's hot path
         if threads != 1:
