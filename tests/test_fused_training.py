@@ -347,7 +347,8 @@ def test_the_fused_forward_matches_torchs(
     classes: int, states: int, widths: tuple[int, ...], seed: int
 ) -> None:
     """The native forward gives torch's logits within float rounding, and a class's logits
-    the same bits alone, among others, or picked by index."""
+    the same bits alone, among others, or picked by index (and, natively, a state's the
+    same bits alone or among others); widths it does not fit fall back to torch."""
     if not fused_training.available():
         pytest.skip("no C++ compiler here")
     pair = [
@@ -370,7 +371,8 @@ def test_the_fused_forward_matches_torchs(
     assert np.abs(fused - reference).max() <= 2e-6 * scale * widths[1]
     last = np.array([classes - 1])
     assert np.array_equal(pair[0].logits(x, last), fused[last])
-    assert np.array_equal(pair[0].logits(x[-1:], last), fused[last][:, -1:])
+    if fused_training.FusedLogits.fits(widths):  # torch's bmm rounds by the batch's size
+        assert np.array_equal(pair[0].logits(x[-1:], last), fused[last][:, -1:])
 
 
 def test_a_bank_that_grows_reads_its_new_layers() -> None:

@@ -125,6 +125,32 @@ def test_a_repeated_state_gives_the_same_answer(model: str) -> None:
     np.testing.assert_array_equal(bank.activations(x), fresh.activations(x))
 
 
+@MODELS
+def test_a_state_seen_again_after_learning_evaluates_only_what_changed(model: str) -> None:
+    """The state again after one class trained and one was added: only those two go through
+    the network, and the answer is a fresh bank's."""
+    bank = _trained_bank(3, model=model)
+    x = np.random.default_rng(4).random(10, dtype=np.float32)
+    bank.activations(x)
+    _random_samples(bank, 1, np.random.default_rng(5), 40)
+    bank.train_pending()
+    new = bank.add_class()
+    bank.add_sample(new, x, True)
+    asked: list[list[int]] = []
+    logits = bank._model.logits
+
+    def spy(states: np.ndarray, indices: np.ndarray | None = None) -> np.ndarray:
+        asked.append(list(range(len(bank))) if indices is None else indices.tolist())
+        return logits(states, indices)
+
+    bank._model.logits = spy  # type: ignore[method-assign]
+    again = bank.activations(x)
+    assert asked == [[1, new]]
+    fresh = ClassifierBank(bank.config, seed=3)
+    fresh.load_state_dict(bank.state_dict())
+    np.testing.assert_array_equal(again, fresh.activations(x))
+
+
 def test_activations_of_many_states_are_the_rules_on_raw_predict() -> None:
     """Activations of a batch beyond one chunk are raw_predict under the rules, bit for bit."""
     bank = _trained_bank(3)

@@ -109,6 +109,7 @@ class ClassifierBank:
         self._k = 0
         self._capacity = 0
         self._version = 0  # bumped whenever any weights change
+        self._trained_at = np.zeros(0, dtype=np.int64)  # the version each class's weights date from
         self._revision = 0  # bumped whenever any class's activation may have changed
         size, dim = self.config.buffer_size, self.config.input_dim
         self._buf_x = torch.zeros(0, size, dim, dtype=_DTYPE)
@@ -151,6 +152,7 @@ class ClassifierBank:
         k = self._k
         self._buf_x, self._buf_y = grown(self._buf_x, capacity, k), grown(self._buf_y, capacity, k)
         self._use_net = grown(self._use_net, capacity, k)
+        self._trained_at = grown(self._trained_at, capacity, k)
         self._fallback = grown(self._fallback, capacity, k)
         self._buf_n = grown(self._buf_n, capacity, k)
         self._buf_head = grown(self._buf_head, capacity, k)
@@ -241,9 +243,10 @@ class ClassifierBank:
         if k == 0:
             return np.zeros((0,) if single else (0, states.shape[0]), dtype=np.float32)
         key = states.numpy().tobytes() if single else b""
-        cached = self._cached_logits(key) if single else None
-        if cached is not None and cached.shape[0] == k:
-            # the same state as one of the last two (a policy that changed nothing)
+        cached = self._cached_logits(key, states) if single else None
+        if cached is not None:
+            # the same state as one of the last two (a policy that changed nothing, or
+            # the state again after learning: only the classes trained since are evaluated)
             out = torch.sigmoid(torch.from_numpy(cached)).numpy()
         else:
             logits = self._model.logits(states.numpy())
@@ -280,11 +283,26 @@ class ClassifierBank:
             return 0.0
         return float(torch.sigmoid(torch.tensor(z, dtype=_DTYPE)))
 
-    def _cached_logits(self, key: bytes) -> np.ndarray | None:
-        """The logits saved for the state with bytes ``key``, if the weights are unchanged."""
-        for cached_key, version, logits in self._logit_cache:
-            if cached_key == key and version == self._version:
+    def _cached_logits(self, key: bytes, states: torch.Tensor) -> np.ndarray | None:
+        """Every class's logit at the state with bytes ``key`` (``states``, (1, D)), if it is
+        one of the last two states evaluated: the saved logits, with those of the classes
+        trained or added since evaluated again (a class's logit is the same bits alone as
+        among others, so the result is that of a full forward)."""
+        for i, (cached_key, version, logits) in enumerate(self._logit_cache):
+            if cached_key != key:
+                continue
+            n, k = logits.shape[0], self._k
+            if version == self._version and n == k:
                 return logits
+            redo = np.concatenate(
+                [np.flatnonzero(self._trained_at[:n] > version), np.arange(n, k)]
+            ).astype(np.int64)
+            fresh = np.empty(k, dtype=np.float32)
+            fresh[:n] = logits
+            if redo.size:
+                fresh[redo] = self._model.logits(states.numpy(), redo)[:, 0]
+            self._logit_cache[i] = (key, self._version, fresh)
+            return fresh
         return None
 
     def _logit_one(self, k: int, x: Any) -> float:
@@ -300,8 +318,8 @@ class ClassifierBank:
         if not single:
             raise ValueError("expected one state")
         if self._logit_cache:
-            cached = self._cached_logits(states.numpy().tobytes())
-            if cached is not None and k < cached.shape[0]:
+            cached = self._cached_logits(states.numpy().tobytes(), states)
+            if cached is not None:
                 return float(cached[k])
         return float(self._model.logits(states.numpy(), np.array([k], dtype=np.int64))[0, 0])
 
@@ -521,6 +539,7 @@ class ClassifierBank:
             self._buf_n[trained],
         )
         self._version += 1
+        self._trained_at[trained] = self._version
         self._revision += 1
         return trained
 
