@@ -163,6 +163,24 @@ def shape_loop(mode: int, batch: int, iters: int, sgemm: int | None) -> tuple[fl
     return seconds / iters, out.copy()
 
 
+def adam_loop(iters: int) -> float:
+    """Seconds per step of the kernel's exact Adam update alone (one class, all parameters)."""
+    lib = fused_training.library()
+    if lib is None:
+        raise RuntimeError("the fused training kernel is unavailable")
+    dims = (ctypes.c_int64 * len(DIMS))(*DIMS)
+    fn = lib.emdb_adam_loop
+    fn.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_int64]
+    fn.restype = ctypes.c_int
+
+    def call() -> None:
+        if fn(len(DIMS) - 1, dims, iters) != 0:
+            raise RuntimeError("emdb_adam_loop failed")
+
+    call()
+    return best_of(call, 5) / iters
+
+
 def torch_shape_loop(batch: int, iters: int) -> float:
     """Seconds per step of the same products as one torch call each (call-bound)."""
     pairs = list(itertools.pairwise(DIMS))
@@ -336,6 +354,19 @@ def main(argv: list[str] | None = None) -> int:
             f"{k:>3} {fifo:>5} {steps:>6} | {ref:>10.1f} {ref / peak:>8.0%} | "
             f"{fused:>10.1f} {fused / peak:>8.0%} | {secs['reference'] / secs['fused']:>7.1f}x"
         )
+    # one step of a full-FIFO event, split: its matrix products at the kernel's own rate,
+    # and exact Adam's update measured alone; the rest is gathers, sums and the output unit
+    k_full = max(CLASSES)
+    fifo = max(FIFOS)
+    step = timings[(k_full, fifo)]["fused"] / (k_full * epochs * -(-fifo // BATCH))
+    products = FLOPS["matmul"] * BATCH / (best["own"] * 1e9)
+    adam = adam_loop(iters)
+    print(
+        f"\none step of the fused kernel ({k_full} classes, FIFO {fifo}): {step * 1e6:.1f} µs ="
+        f" products {products * 1e6:.1f} µs ({products / step:.0%}) + Adam {adam * 1e6:.1f} µs"
+        f" ({adam / step:.0%}) + the rest {(step - products - adam) * 1e6:.1f} µs;"
+        f" with exact Adam a step reaches at most {products / (products + adam):.0%} of the peak"
+    )
     if args.whole_run:
         whole_run(args.whole_run)
     cache = os.environ.get("EMDB_KG_CACHE_DIR", "~/.cache/emdb_kg")

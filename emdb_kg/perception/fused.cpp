@@ -698,6 +698,25 @@ int emdb_shape_loop(int n_layers, const int64_t* dims, int64_t batch, int64_t it
     return 0;
 }
 
+// `iters` Adam steps of one network (the padded layout) on a fixed gradient, and
+// nothing else: what one training step's exact Adam update costs on its own (its
+// square roots and divisions are not matrix arithmetic). Returns 0, or -1.
+int emdb_adam_loop(int n_layers, const int64_t* dims, int64_t iters) {
+    Net net;
+    if (!net.init(n_layers, dims)) return -1;
+    Work wk;
+    if (!wk.init(net, 1)) return -1;
+    for (int64_t i = 0; i < net.size; ++i) {
+        wk.par[i] = 0.01f * static_cast<float>(i % 97) - 0.4f;
+        wk.grad[i] = 0.001f * static_cast<float>(i % 89) - 0.04f;
+    }
+    for (int64_t it = 0; it < iters; ++it) {
+        adam(adam_constants(1e-3, 0.9, 0.999, 1e-7, static_cast<double>(it + 1)), net.size,
+             wk.par, wk.grad, wk.m, wk.v);
+    }
+    return 0;
+}
+
 int64_t emdb_padded_size(int n_layers, const int64_t* dims) {
     Net net;
     return net.init(n_layers, dims) ? net.size : -1;
