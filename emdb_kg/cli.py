@@ -449,7 +449,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--runs", type=int, default=2, help="runs per method (seeds S, S+1, ...)")
     b.add_argument("--steps", type=int, default=30_000, help="primitive env steps per run")
     b.add_argument("--seed", type=int, default=0, help="the first run's seed")
-    b.add_argument("--methods", default="combined,top-down,ppo,dqn", help="comma-separated methods")
+    b.add_argument(
+        "--methods", default="combined,top-down,ppo,dqn,random", help="comma-separated methods"
+    )
     b.add_argument("--out", default="results/benchmark", help="output folder")
     b.add_argument(
         "--workers", type=int, default=1, help="runs at once, in a process pool (default 1)"

@@ -208,3 +208,25 @@ def test_a_benchmark_starts_from_an_earlier_ones_memories(
     memory = LongTermMemory.load(tmp_path / "doorkey" / "emdb" / "top-down" / "seed-0" / "ltm.ttl")
     models = memory.query("SELECT ?m WHERE { ?m a emdb:WorldModel }")
     assert len(models) == 2 and memory.validate().conforms
+
+
+def test_the_random_floor_is_seeded_and_metered_alike(
+    tmp_path: Path, checkout_worlds: dict[str, str]
+) -> None:
+    """Random policies spend the same budget, meet the same tasks as e-MDB with the same
+    seed, and give the same episodes again for the same seed."""
+    config = BenchmarkConfig(world=DOORKEY, runs=1, steps=300, methods=("random", "top-down"))
+    tables = [run_benchmark(config, tmp_path / str(i), show_progress=False) for i in (0, 1)]
+    first = (tmp_path / "0" / "episodes" / "random-seed0.csv").read_text()
+    assert first == (tmp_path / "1" / "episodes" / "random-seed0.csv").read_text()
+    rows = {
+        method: list(csv.DictReader((tmp_path / "0" / "episodes" / f"{method}-seed0.csv").open()))
+        for method in ("random", "top-down")
+    }
+    n = min(len(r) for r in rows.values())
+    assert n > 5
+    assert [r["optimum_primitive"] for r in rows["random"][:n]] == [
+        r["optimum_primitive"] for r in rows["top-down"][:n]
+    ]
+    assert all(int(r["spent"]) <= 300 for r in rows["random"])
+    assert tables[0]["methods"]["random"]["runs"][0]["goals"] is None

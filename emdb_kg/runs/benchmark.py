@@ -10,7 +10,8 @@ runs, for each seed ``S, S+1, ...``:
 - **PPO and DQN** (:mod:`emdb_kg.runs.peers`) in the same world shown as a
   Gymnasium env: the same perception as the observation, the same policies
   as the actions, the same budget, the same seed (and so the same series of
-  tasks where the world draws at resets only).
+  tasks where the world draws at resets only);
+- **random**: uniformly random policies, metered alike, the floor.
 
 The budget is in environment steps: each policy step is charged its
 **primitive steps** (the env's own actions; a world of macro policies
@@ -74,7 +75,7 @@ __all__ = [
 
 EMDB_METHODS = ("combined", "top-down")
 PEER_METHODS = ("ppo", "dqn")
-METHODS = (*EMDB_METHODS, *PEER_METHODS)
+METHODS = (*EMDB_METHODS, *PEER_METHODS, "random")
 SUCCESS_TARGET = 0.95
 
 
@@ -204,8 +205,10 @@ def _run_emdb(
 def _run_peer(
     method: str, config: BenchmarkConfig, seed: int, tick: Callable[[int], None]
 ) -> RunSeries:
-    from emdb_kg.runs.peers import train_peer
+    from emdb_kg.runs.peers import random_policy, train_peer
 
+    if method == "random":
+        return random_policy(_build(config), seed=seed, budget=config.steps, progress=tick)
     return train_peer(method, _build(config), seed=seed, budget=config.steps, progress=tick)
 
 
@@ -498,7 +501,13 @@ def plot_curves(series: Sequence[RunSeries], path: Path, *, config: BenchmarkCon
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    colours = {"combined": "#54a24b", "top-down": "#e45756", "ppo": "#4c78a8", "dqn": "#f58518"}
+    colours = {
+        "combined": "#54a24b",
+        "top-down": "#e45756",
+        "ppo": "#4c78a8",
+        "dqn": "#f58518",
+        "random": "#9d9d9d",
+    }
     grid = np.linspace(0, config.steps, 200)
     panels: list[tuple[str, Callable[[Episode], float]]] = [
         ("primitive steps per episode", lambda e: e.primitive_steps),

@@ -13,7 +13,8 @@ series of tasks in worlds whose generator is drawn at resets only
 
 :func:`train_peer` trains one peer until the budget of environment steps
 (:mod:`emdb_kg.runs.metering`) is spent, with one torch thread. Needs the
-``peers`` extra (``pip install -e .[peers]``).
+``peers`` extra (``pip install -e .[peers]``). :func:`random_policy` is the
+floor beside them: uniformly random policies, metered alike.
 """
 
 from __future__ import annotations
@@ -32,7 +33,15 @@ from emdb_kg.errors import ConfigError
 from emdb_kg.loop.world import World
 from emdb_kg.runs.metering import Meter, RunSeries
 
-__all__ = ["PEERS", "DQNSettings", "PPOSettings", "WorldEnv", "train_peer", "world_seed"]
+__all__ = [
+    "PEERS",
+    "DQNSettings",
+    "PPOSettings",
+    "WorldEnv",
+    "random_policy",
+    "train_peer",
+    "world_seed",
+]
 
 PEERS = ("ppo", "dqn")
 
@@ -121,6 +130,33 @@ class DQNSettings:
     exploration_fraction: float = 0.2
     """Of ``total_timesteps`` (the budget, counted in policy steps by SB3)."""
     exploration_final_eps: float = 0.05
+
+
+def random_policy(
+    world: World, *, seed: int, budget: int, progress: Callable[[int], None] | None = None
+) -> RunSeries:
+    """Uniformly random policies in ``world`` (through :class:`WorldEnv`, metered alike)
+    until ``budget`` steps are spent: the floor any learner should beat, drawn from a
+    generator of the run's seed. Needs no extra."""
+    meter = Meter(budget)
+    env = WorldEnv(world, seed=seed, meter=meter)
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(3)[1])
+    actions = len(world.policy_names)
+    start = time.perf_counter()
+    told = 0
+    env.reset(seed=seed)
+    while not meter.spent:
+        _, _, terminated, truncated, _ = env.step(int(rng.integers(actions)))
+        if terminated or truncated:
+            env.reset()
+        if progress is not None and meter.charged - told >= 64:
+            progress(meter.charged - told)
+            told = meter.charged
+    if progress is not None and meter.charged > told:
+        progress(meter.charged - told)
+    seconds = time.perf_counter() - start
+    meter.close()
+    return RunSeries("random", seed, meter.episodes, meter.primitive, meter.policy, seconds)
 
 
 def train_peer(
