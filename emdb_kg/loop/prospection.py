@@ -294,10 +294,11 @@ class Prospection(InternalPolicy):
         view = agent.view
         confidence = agent.bank.confidence()
         newly: list[tuple[URIRef, float, bool]] = []
-        for p, iri in enumerate(view.pnodes):
-            conf = float(confidence[view.pnode_class[p]])
-            if iri not in self.learned and conf > cfg.min_pnode_confidence:
-                newly.append((iri, conf, False))
+        pnode_confidence = confidence[view.pnode_class]  # the scan is over the few above
+        for p in np.flatnonzero(pnode_confidence > cfg.min_pnode_confidence):
+            iri = view.pnodes[p]
+            if iri not in self.learned:
+                newly.append((iri, float(pnode_confidence[p]), False))
         for g, iri in enumerate(view.goals):
             conf = self._goal_confidence(agent, g, confidence)
             if iri not in self.learned and conf > cfg.min_goal_confidence:
