@@ -41,6 +41,8 @@ from emdb_kg.runs.worlds import make_world
 from sim.world import FruitShopWorld
 
 CATEGORIES = ("training", "containment", "prospection", "graph", "forward", "world")
+WORK = ("samples added", "classes trained")
+"""What an iteration does besides its fixed work, counted per window."""
 
 
 class Timers:
@@ -49,6 +51,18 @@ class Timers:
     def __init__(self) -> None:
         self.total = dict.fromkeys(CATEGORIES, 0.0)
         self._nested: list[float] = []  # per open timed call: time in its timed callees
+        self.counts = dict.fromkeys(WORK, 0)
+
+    def counting(self, what: str, function: Callable[..., Any]) -> Callable[..., Any]:
+        """``function`` with its calls counted under ``what`` (not timed)."""
+
+        @functools.wraps(function)
+        def counted(*args: Any, **kwargs: Any) -> Any:
+            result = function(*args, **kwargs)
+            self.counts[what] += len(result) if what == "classes trained" else 1
+            return result
+
+        return counted
 
     def wrap(self, category: str, function: Callable[..., Any]) -> Callable[..., Any]:
         """``function`` timed under ``category``."""
@@ -77,6 +91,12 @@ def _instrument(timers: Timers) -> list[tuple[Any, str, Any]]:
         patched.append((owner, name, original))
         setattr(owner, name, timers.wrap(category, original))
 
+    for owner, name, what in (
+        (bank_module.ClassifierBank, "add_sample", "samples added"),
+        (bank_module.ClassifierBank, "train_pending", "classes trained"),
+    ):
+        patched.append((owner, name, getattr(owner, name)))
+        setattr(owner, name, timers.counting(what, getattr(owner, name)))
     patch(bank_module.ClassifierBank, "train_pending", "training")
     patch(bank_module.ClassifierBank, "activations", "forward")
     patch(prospection, "containment_scores", "containment")
@@ -102,13 +122,16 @@ def profile_run(method: str, trials: int, seed: int) -> dict[str, Any]:
     try:
         agent = Agent(preset(method), make_world("fruit-shop", trials=trials), seed=seed)
         per_trial: list[tuple[int, int, dict[str, float]]] = []  # phase, iterations, split
+        work: list[dict[str, int]] = []
         start = time.perf_counter()
         while agent.trial < trials:
             t0, before = time.perf_counter(), dict(timers.total)
+            counted = dict(timers.counts)
             record = agent.run_trial()
             split = {c: timers.total[c] - before[c] for c in CATEGORIES}
             split["remainder"] = time.perf_counter() - t0 - sum(split.values())
             per_trial.append((record.phase, record.iterations, split))
+            work.append({w: timers.counts[w] - counted[w] for w in WORK})
         seconds = time.perf_counter() - start
     finally:
         for owner, name, original in reversed(patched):
@@ -118,6 +141,15 @@ def profile_run(method: str, trials: int, seed: int) -> dict[str, Any]:
     split["remainder"] = seconds - sum(split.values())
     last_phase = [t for t in per_trial if t[0] == per_trial[-1][0]]
     window = min(100, len(last_phase) // 2) or 1
+    phase_work = work[len(per_trial) - len(last_phase) :]
+
+    def work_per_iteration(
+        rows: list[tuple[int, int, dict[str, float]]], done: list[dict[str, int]]
+    ) -> dict[str, float]:
+        n = max(1, sum(r[1] for r in rows))
+        out = {w: sum(d[w] for d in done) / n for w in WORK}
+        out["iterations per trial"] = n / max(1, len(rows))
+        return out
 
     def ms_per_iteration(rows: list[tuple[int, int, dict[str, float]]]) -> dict[str, float]:
         n = max(1, sum(r[1] for r in rows))
@@ -137,6 +169,10 @@ def profile_run(method: str, trials: int, seed: int) -> dict[str, Any]:
         "paper_end": total_ms(per_trial[650:750]) if len(per_trial) > 750 else None,
         "end": total_ms(per_trial[-100:]),
         "window": window,
+        "work": {
+            "first": work_per_iteration(last_phase[:window], phase_work[:window]),
+            "last": work_per_iteration(last_phase[-window:], phase_work[-window:]),
+        },
         "classes": len(agent.bank),
         "points": sum(len(agent.bank.stored_points(k)) for k in range(len(agent.bank))),
         "triples": len(agent.ltm),
@@ -184,6 +220,14 @@ def main() -> None:
         print(
             f"{method:<10} non-training last/first: {ratio:.3f}; at the end {r['classes']} "
             f"classes, {r['points']} stored points, {r['triples']} triples"
+        )
+        done = r["work"]
+        print(
+            f"{method:<10} what an iteration does, first -> last: "
+            + "; ".join(
+                f"{w} {done['first'][w]:.2f} -> {done['last'][w]:.2f}"
+                for w in ("iterations per trial", *WORK)
+            )
         )
         if r["paper_end"] is not None:
             print(
