@@ -8,7 +8,8 @@
 # DoorKey's objects, and DoorKey started from each of those memories (6,000 steps), set
 # against the DoorKey runs from an empty memory. Every run is seeded; two workers.
 # About 35 minutes on two cores. Copies the tables, curves and the goal trees of seed 0
-# into docs/results/<world>/.
+# into docs/results/<world>/, with bench/subgoal_report.py's account of the known sub-goals
+# (subgoals.md); each folder's README.md is the analysis, written from these.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 runs=${1:-5}
@@ -27,6 +28,7 @@ for world in doorkey-5x5 unlock taxi unlock-as-doorkey transfer-doorkey; do
   dest=docs/results/$world
   mkdir -p "$dest"
   cp "$out/$world/table.md" "$out/$world/table.json" "$out/$world/curves.png" "$dest/"
+  "$bin/python" bench/subgoal_report.py "$out/$world" > "$dest/subgoals.md"
   for method in combined top-down; do
     cp "$out/$world/emdb/$method/seed-0/goal-tree.html" "$dest/goal-tree-$method.html"
   done
