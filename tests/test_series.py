@@ -42,7 +42,9 @@ def legacy(config: MethodConfig) -> MethodConfig:
     )
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize(
+    "seed", [0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2))]
+)  # seeds 1 and 2 in make test-slow: the default suite stays within its minutes
 @pytest.mark.parametrize("method", list(METHODS))
 def test_recorded_series_is_reproduced(method: str, seed: int, tmp_path: Path) -> None:
     """The run writes the recorded trials.csv byte for byte and an isomorphic memory."""
