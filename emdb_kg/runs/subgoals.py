@@ -19,7 +19,8 @@ those states are at stage *i*; otherwise it matches none (a goal of its own,
 **Precision** is the share of the discovered goals (mission goals left out:
 they were given, not discovered) that match a known sub-goal; **recall** the
 share of the known sub-goals before the terminal one that at least one
-discovered goal matches. Both are plain counts.
+discovered goal matches; both are computed by scikit-learn's ``precision_score`` and
+``recall_score`` over those claims.
 """
 
 from __future__ import annotations
@@ -168,7 +169,14 @@ def score_goals(
         matches[goal.name] = matched
         if matched is not None:
             found[matched].append(goal.name)
+    from sklearn.metrics import precision_score, recall_score
+
     targets = [k.name for k in known if not k.terminal]
-    precision = sum(m is not None for m in matches.values()) / len(matches) if matches else None
-    recall = sum(bool(found[t]) for t in targets) / len(targets) if targets else None
+    precision = recall = None
+    if matches:  # every discovered goal claims a sub-goal; the claim holds where it matched
+        held = [int(m is not None) for m in matches.values()]
+        precision = float(precision_score(held, [1] * len(held), zero_division=0.0))
+    if targets:  # every known sub-goal wants a goal; it has one where one matched
+        have = [int(bool(found[t])) for t in targets]
+        recall = float(recall_score([1] * len(have), have, zero_division=0.0))
     return SubgoalScore(matches, shares, found, precision, recall)
