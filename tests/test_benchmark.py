@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -11,7 +12,7 @@ import pytest
 
 from emdb_kg.cli import main
 from emdb_kg.config import preset
-from emdb_kg.errors import ConfigError
+from emdb_kg.errors import ConfigError, InputError
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.runs.benchmark import BenchmarkConfig, run_benchmark, steps_to_success
 from emdb_kg.runs.experiments import run_one
@@ -208,6 +209,10 @@ def test_a_benchmark_starts_from_an_earlier_ones_memories(
     memory = LongTermMemory.load(tmp_path / "doorkey" / "emdb" / "top-down" / "seed-0" / "ltm.ttl")
     models = memory.query("SELECT ?m WHERE { ?m a emdb:WorldModel }")
     assert len(models) == 2 and memory.validate().conforms
+    later = dataclasses.replace(config, runs=2)  # seed 1 has no memory there: nothing runs
+    with pytest.raises(InputError, match="no memory of top-down/seed-1"):
+        run_benchmark(later, tmp_path / "refused", show_progress=False)
+    assert not (tmp_path / "refused" / "episodes").exists()
 
 
 def test_the_random_floor_is_seeded_and_metered_alike(

@@ -54,8 +54,9 @@ from typing import Any
 import numpy as np
 
 from emdb_kg.config import preset
-from emdb_kg.errors import ConfigError
+from emdb_kg.errors import ConfigError, InputError
 from emdb_kg.loop.world import World
+from emdb_kg.runs.checkpoint import checkpoint_folders
 from emdb_kg.runs.experiments import run_one, write_run
 from emdb_kg.runs.metering import Episode, Meter, MeteredWorld, RunSeries
 from emdb_kg.runs.pool import run_tasks
@@ -257,6 +258,18 @@ def run_benchmark(
         for m in config.methods
         for k in range(config.runs)
     ]
+    if config.from_memory is not None:  # every memory there before any run starts
+        missing = [
+            f"{m}/seed-{seed}"
+            for m, _, seed, _ in jobs
+            if m in EMDB_METHODS
+            and not checkpoint_folders(Path(config.from_memory) / "emdb" / m / f"seed-{seed}")
+        ]
+        if missing:
+            raise InputError(
+                f"{config.from_memory} holds no memory of {', '.join(missing)} "
+                "(the output of a benchmark with the same methods and seeds)"
+            )
     series: list[RunSeries] = []
     with tqdm(
         total=config.steps * len(jobs), unit="step", disable=not show_progress, desc=config.world
