@@ -329,8 +329,11 @@ class Agent:
         pool = [n for n in names if acts[n] > cfg.activation_threshold] or names or self.policies
         values = np.array([acts[n] for n in pool]) / cfg.softmax_temperature
         weights = np.exp(values - values.max())
-        choice = self.rng.choice(len(pool), p=weights / weights.sum())
-        return pool[int(choice)]
+        # Generator.choice(len(pool), p=...) step by step, without its argument checks:
+        # the same cumulative sums, the same one draw, the same index
+        cdf = (weights / weights.sum()).cumsum()
+        cdf /= cdf[-1]
+        return pool[int(cdf.searchsorted(self.rng.random(), side="right"))]
 
     # ------------------------------------------------------------ the loop
 

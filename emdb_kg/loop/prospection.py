@@ -276,13 +276,6 @@ class Prospection(InternalPolicy):
             for g in map(int, active):
                 self.published[view.goals[g]] = float(confidence[view.goal_class[g]])
 
-    def _goal_confidence(self, agent: Agent, g: int, confidence: np.ndarray) -> float:
-        view = agent.view
-        if self.config.goal_confidence == "live" or view.goal_own_class[g]:
-            # a goal with a class of its own changes its confidence only when asked
-            return float(confidence[view.goal_class[g]])
-        return self.published.get(view.goals[g], 0.0)
-
     def after_learning(self, agent: Agent) -> None:
         """A P-Node or a goal newly passing its threshold joins prospection: a pass (or,
         until-empty, a refresh against the learned classes of the other kind and the query
@@ -299,10 +292,16 @@ class Prospection(InternalPolicy):
             iri = view.pnodes[p]
             if iri not in self.learned:
                 newly.append((iri, float(pnode_confidence[p]), False))
-        for g, iri in enumerate(view.goals):
-            conf = self._goal_confidence(agent, g, confidence)
-            if iri not in self.learned and conf > cfg.min_goal_confidence:
-                newly.append((iri, conf, True))
+        # a goal with a class of its own reads it (it changes only when the goal is asked);
+        # one without, when-asked, reads what its P-Node published when it was last asked
+        goal_confidence = confidence[view.goal_class]
+        if cfg.goal_confidence != "live":
+            for g in np.flatnonzero(~view.goal_own_class):
+                goal_confidence[g] = self.published.get(view.goals[g], 0.0)
+        for g in np.flatnonzero(goal_confidence > cfg.min_goal_confidence):
+            iri = view.goals[g]
+            if iri not in self.learned:
+                newly.append((iri, float(goal_confidence[g]), True))
         if not newly:
             return
         for iri, conf, is_goal in newly:

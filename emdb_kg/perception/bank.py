@@ -218,8 +218,10 @@ class ClassifierBank:
 
     def _as_states(self, x: Any) -> tuple[torch.Tensor, bool]:
         """x as a float32 (B, D) tensor, and whether it was a single state."""
-        if isinstance(x, np.ndarray) and x.shape == self._state_shape and x.dtype == np.float32:
-            return torch.from_numpy(x).view(1, -1), True  # the loop's case, kept short
+        if isinstance(x, np.ndarray) and x.shape == self._state_shape:  # the loop's case
+            if x.dtype != np.float32:  # rounds to nearest, as torch.as_tensor would
+                x = x.astype(np.float32)
+            return torch.from_numpy(x).view(1, -1), True
         t = torch.as_tensor(x, dtype=_DTYPE)
         single = t.dim() == 1
         t = t.reshape(1, -1) if single else t
