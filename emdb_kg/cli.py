@@ -292,7 +292,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from emdb_kg.runs.benchmark import BenchmarkConfig, run_benchmark
+    from emdb_kg.runs.benchmark import BenchmarkConfig, redraw_curves, run_benchmark
+
+    if args.redraw:
+        print(f"wrote {redraw_curves(args.out)}")
+        return 0
+    if args.world is None:
+        raise ConfigError("name a world: --world NAME (or --redraw an earlier --out)")
 
     config = BenchmarkConfig(
         world=args.world,
@@ -445,7 +451,7 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser(
         "benchmark", help="e-MDB against PPO and DQN in one world, on one budget of env steps"
     )
-    b.add_argument("--world", required=True, metavar="NAME", help="a registered world")
+    b.add_argument("--world", metavar="NAME", help="a registered world")
     b.add_argument("--runs", type=int, default=2, help="runs per method (seeds S, S+1, ...)")
     b.add_argument("--steps", type=int, default=30_000, help="primitive env steps per run")
     b.add_argument("--seed", type=int, default=0, help="the first run's seed")
@@ -461,6 +467,9 @@ def _parser() -> argparse.ArgumentParser:
         metavar="FOLDER",
         help="an earlier benchmark's output: each e-MDB run starts from the memory "
         "its method and seed left there",
+    )
+    b.add_argument(
+        "--redraw", action="store_true", help="draw --out's curves again from its episodes"
     )
     b.add_argument("--world-module", action="append", default=[], metavar="MODULE")
     b.add_argument("--world-option", action="append", default=[], metavar="KEY=VALUE")

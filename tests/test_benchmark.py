@@ -235,3 +235,24 @@ def test_the_random_floor_is_seeded_and_metered_alike(
     ]
     assert all(int(r["spent"]) <= 300 for r in rows["random"])
     assert tables[0]["methods"]["random"]["runs"][0]["goals"] is None
+
+
+def test_the_curves_are_drawn_again_from_the_episodes(
+    tmp_path: Path, checkout_worlds: dict[str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--redraw reads every run's episodes back exactly and draws the curves without a run;
+    a folder without a benchmark is a one-line error."""
+    config = BenchmarkConfig(world="taxi", runs=1, steps=150, methods=("top-down", "random"))
+    run_benchmark(config, tmp_path, show_progress=False)
+    from emdb_kg.runs.benchmark import _write_episodes, read_episodes
+
+    for method in ("top-down", "random"):
+        path = tmp_path / "episodes" / f"{method}-seed0.csv"
+        again = tmp_path / "again.csv"
+        _write_episodes(read_episodes(path, method, 0), again)
+        assert again.read_text() == path.read_text()
+    (tmp_path / "curves.png").unlink()
+    assert main(["benchmark", "--redraw", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "curves.png").stat().st_size > 10_000
+    assert main(["benchmark", "--redraw", "--out", str(tmp_path / "none")]) == 2
+    assert "cannot redraw" in capsys.readouterr().err

@@ -69,6 +69,8 @@ __all__ = [
     "BenchmarkConfig",
     "RunSeries",
     "cpu_name",
+    "read_episodes",
+    "redraw_curves",
     "run_benchmark",
     "steps_to_success",
     "summarize",
@@ -310,6 +312,59 @@ def _write_episodes(run: RunSeries, path: Path) -> None:
             writer.writerow([i, *("" if row[n] is None else int(row[n]) for n in names), uses])
 
 
+def read_episodes(path: Path, method: str, seed: int) -> RunSeries:
+    """A run's series read back from its ``episodes/<method>-seed<S>.csv``."""
+    episodes = []
+    with path.open(newline="", encoding="utf-8") as handle:
+        for row in csv.DictReader(handle):
+            uses = dict(
+                (int(p), int(n)) for p, n in (item.split(":") for item in row["uses"].split())
+            )
+
+            def number(name: str, row: dict[str, str] = row) -> int | None:
+                return None if row[name] == "" else int(row[name])
+
+            episodes.append(
+                Episode(
+                    primitive_steps=int(row["primitive_steps"]),
+                    policy_steps=int(row["policy_steps"]),
+                    success=bool(int(row["success"])),
+                    optimum=number("optimum"),
+                    optimum_primitive=number("optimum_primitive"),
+                    spent=int(row["spent"]),
+                    idle_steps=int(row["idle_steps"]),
+                    uses=uses,
+                )
+            )
+    primitive = sum(e.primitive_steps for e in episodes)
+    policy = sum(e.policy_steps for e in episodes)
+    return RunSeries(method, seed, episodes, primitive, policy, float("nan"))
+
+
+def redraw_curves(out: str | Path) -> Path:
+    """Draw ``curves.png`` of a benchmark folder again from its ``table.json`` and episodes
+    (nothing is run)."""
+    folder = Path(out)
+    try:
+        table = json.loads((folder / "table.json").read_text(encoding="utf-8"))
+        config = BenchmarkConfig(
+            world=table["world"],
+            runs=int(table["runs"]),
+            steps=int(table["steps"]),
+            seed=int(table["seeds"][0]),
+            methods=tuple(table["methods"]),
+            window=int(table["window"]),
+        )
+        series = [
+            read_episodes(folder / "episodes" / f"{m}-seed{s}.csv", m, s)
+            for m in config.methods
+            for s in table["seeds"]
+        ]
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot redraw {folder}: {exc}") from exc
+    return plot_curves(series, folder / "curves.png", config=config)
+
+
 # ---------------------------------------------------------------- the table
 
 
@@ -509,10 +564,18 @@ def _curve(run: RunSeries, values: Sequence[float], grid: np.ndarray, smooth: in
     return out
 
 
+def _steps_label(value: float, _position: int) -> str:
+    """A tick of the budget axis: 5000 as 5k, 1500000 as 1.5M."""
+    if abs(value) >= 1e6:
+        return f"{value / 1e6:g}M"
+    return f"{value / 1e3:g}k" if abs(value) >= 1e3 else f"{value:g}"
+
+
 def plot_curves(series: Sequence[RunSeries], path: Path, *, config: BenchmarkConfig) -> Path:
     """Draw the learning curves of every method into a PNG (see the module docstring)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
     colours = {
         "combined": "#54a24b",
@@ -560,6 +623,7 @@ def plot_curves(series: Sequence[RunSeries], path: Path, *, config: BenchmarkCon
             ax.axhline(1.0, color="black", ls=":", lw=1.0, label="oracle")
         ax.set_title(title, fontsize=10)
         ax.set_xlabel("budget spent (environment steps)")
+        ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
         ax.grid(alpha=0.25)
     axes[0, 0].legend(fontsize=8)
     figure.suptitle(
