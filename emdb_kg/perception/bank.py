@@ -280,7 +280,10 @@ class ClassifierBank:
             return 0.0
         if not self._has_antipoints[k]:
             return float(self.config.only_points_activation)
-        z = self._logit_one(k, x)
+        states, single = self._as_states(x)
+        if not single:
+            raise ValueError("expected one state")
+        z = self._logit_one(k, states)
         if z < self._z_floor:
             return 0.0
         return float(torch.sigmoid(torch.tensor(z, dtype=_DTYPE)))
@@ -307,18 +310,16 @@ class ClassifierBank:
             return fresh
         return None
 
-    def _logit_one(self, k: int, x: Any) -> float:
-        """Class k's network output for one state, as a logit (before the sigmoid).
+    def _logit_one(self, k: int, states: torch.Tensor) -> float:
+        """Class k's network output for one state (``states``: (1, D), as
+        :meth:`_as_states` gives it), as a logit (before the sigmoid).
 
         Served from the logits of the last two states :meth:`activations` saw
-        when the weights have not changed since (the loop adds samples of the
-        state it has just evaluated), else one single-class forward; a model
-        gives the same bits either way (:mod:`emdb_kg.perception.model`), so
-        whether the cache hit never changes a decision.
+        (the loop adds samples of the state it has just evaluated; classes
+        trained since are evaluated again), else one single-class forward; a
+        model gives the same bits either way (:mod:`emdb_kg.perception.model`),
+        so whether the cache hit never changes a decision.
         """
-        states, single = self._as_states(x)
-        if not single:
-            raise ValueError("expected one state")
         if self._logit_cache:
             cached = self._cached_logits(states.numpy().tobytes(), states)
             if cached is not None:
@@ -377,7 +378,7 @@ class ClassifierBank:
         has_antipoints = bool(self._has_antipoints[k]) or not label
         both = has_points and has_antipoints
         # the prediction, compared on the logit (see raw_logits)
-        z = self._logit_one(k, states[0]) if both else None
+        z = self._logit_one(k, states) if both else None
         # confidence: a point while the class already has antipoints
         if history == "pnode":
             self._push_history(k, label and bool(self._has_antipoints[k]))
