@@ -62,8 +62,9 @@ class TrialRecord:
     optimal_steps: int | None
 
 
-def _seeds(seed: int) -> tuple[np.random.SeedSequence, np.random.Generator, int]:
-    """The world's seed sequence, the agent's generator and the torch seed, all from ``seed``."""
+def run_seeds(seed: int) -> tuple[np.random.SeedSequence, np.random.Generator, int]:
+    """The world's seed sequence, the agent's generator and the torch seed, all from ``seed``
+    (a peer that meets the same tasks, or draws its own choices, takes them from here too)."""
     sequence = np.random.SeedSequence(int(seed))
     world, agent, torch_seq = sequence.spawn(3)
     torch_seed = int(torch_seq.generate_state(1, dtype=np.uint64)[0] % (2**62))
@@ -97,7 +98,7 @@ class Agent:
         self.config = config
         self.seed = seed
         self.world = world
-        world_seed, self.rng, torch_seed = _seeds(seed)
+        world_seed, self.rng, torch_seed = run_seeds(seed)
         world.seed(world_seed)
         # the classes read as many values as the world perceives
         perception = dataclasses.replace(config.perception, input_dim=len(world.perception_names))

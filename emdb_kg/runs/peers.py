@@ -30,6 +30,7 @@ import numpy as np
 from gymnasium import spaces
 
 from emdb_kg.errors import ConfigError
+from emdb_kg.loop.agent import run_seeds
 from emdb_kg.loop.world import World
 from emdb_kg.runs.metering import Meter, RunSeries
 
@@ -48,7 +49,7 @@ PEERS = ("ppo", "dqn")
 
 def world_seed(seed: int) -> np.random.SeedSequence:
     """The world's seed sequence for a run's seed: the one the e-MDB agent gives its world."""
-    return np.random.SeedSequence(int(seed)).spawn(3)[0]
+    return run_seeds(seed)[0]
 
 
 class WorldEnv(gym.Env[np.ndarray, np.int64]):
@@ -140,7 +141,7 @@ def random_policy(
     generator of the run's seed. Needs no extra."""
     meter = Meter(budget)
     env = WorldEnv(world, seed=seed, meter=meter)
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(3)[1])
+    rng = run_seeds(seed)[1]  # the generator the e-MDB agent of this seed draws from
     actions = len(world.policy_names)
     start = time.perf_counter()
     told = 0
