@@ -1,12 +1,33 @@
-"""Small builders the tests share: an agent in the fruit shop, by the world's registered name."""
+"""Small builders the tests share: an agent in the fruit shop, by the world's registered name,
+and a rollout of a plan through any world."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from emdb_kg.config import MethodConfig
 from emdb_kg.loop.agent import Agent
+from emdb_kg.loop.world import World
 from emdb_kg.runs.worlds import make_world
 
 
 def fruit_shop_agent(config: MethodConfig, *, seed: int = 0, trials: int = 750) -> Agent:
     """An agent of ``config`` in the registered ``fruit-shop`` world, for ``trials`` trials."""
     return Agent(config, make_world("fruit-shop", trials=trials), seed=seed)
+
+
+def rollout(
+    world: World, plan: list[int], first_trial: int, missions: frozenset[str]
+) -> list[np.ndarray]:
+    """The perceptions of ``plan`` played from a reset at ``first_trial``, resetting the
+    world (the next trial) whenever an episode ends or a trial's length runs out."""
+    seen = [world.reset(first_trial, missions=missions).perception]
+    trial, steps = first_trial, 0
+    for policy in plan:
+        outcome = world.step(policy)
+        steps += 1
+        seen.append(outcome.perception)
+        if outcome.terminal or outcome.truncated or steps >= world.trial_length:
+            trial, steps = trial + 1, 0
+            seen.append(world.reset(trial, missions=missions).perception)
+    return seen

@@ -16,6 +16,7 @@ from emdb_kg.loop.world import check_world
 from emdb_kg.runs.checkpoint import checkpoint_folders
 from emdb_kg.runs.experiments import resume_run, run_one
 from emdb_kg.runs.worlds import make_world
+from tests.helpers import rollout
 
 pytest.importorskip("minigrid")
 
@@ -40,16 +41,7 @@ def _seeded(name: str, seed: int = 7) -> MiniGridWorld:
 
 
 def _rollout(world: World, plan: list[int], first_trial: int) -> list[np.ndarray]:
-    seen = [world.reset(first_trial, missions=ALL).perception]
-    trial, steps = first_trial, 0
-    for policy in plan:
-        outcome = world.step(policy)
-        steps += 1
-        seen.append(outcome.perception)
-        if outcome.terminal or outcome.truncated or steps >= world.trial_length:
-            trial, steps = trial + 1, 0
-            seen.append(world.reset(trial, missions=ALL).perception)
-    return seen
+    return rollout(world, plan, first_trial, ALL)
 
 
 def test_minigrid_is_registered_by_name(checkout_worlds: dict[str, str]) -> None:

@@ -21,6 +21,7 @@ from sim.taxi_world import (
     TaxiWorld,
     make_taxi_world,
 )
+from tests.helpers import rollout
 
 ALL = frozenset({"delivered"})
 
@@ -32,16 +33,7 @@ def _seeded(actions: str = "macro", seed: int = 7) -> TaxiWorld:
 
 
 def _rollout(world: World, plan: list[int], first_trial: int) -> list[np.ndarray]:
-    seen = [world.reset(first_trial, missions=ALL).perception]
-    trial, steps = first_trial, 0
-    for policy in plan:
-        outcome = world.step(policy)
-        steps += 1
-        seen.append(outcome.perception)
-        if outcome.terminal or outcome.truncated or steps >= world.trial_length:
-            trial, steps = trial + 1, 0
-            seen.append(world.reset(trial, missions=ALL).perception)
-    return seen
+    return rollout(world, plan, first_trial, ALL)
 
 
 def _solve(world: TaxiWorld) -> tuple[int, int, bool]:
