@@ -13,26 +13,24 @@ import argparse
 
 import numpy as np
 
+from emdb_kg.loop.novelty import NoveltyCycle
 from emdb_kg.runs.worlds import make_world
 
 
-def success_rate(world_name: str, episodes: int, seed: int, *, cycle: bool) -> float:
+def success_rate(world_name: str, episodes: int, seed: int, *, shuffled: bool) -> float:
     """The share of ``episodes`` trials that end at the terminal mission."""
     world = make_world(world_name, trials=episodes)
     world.seed(np.random.SeedSequence(seed))
     rng = np.random.default_rng(seed + 1)
     missions = frozenset(m.name for m in world.missions)
     n = len(world.policy_names)
-    order: list[int] = []
+    names = [str(i) for i in range(n)]
+    cycle = NoveltyCycle()  # the novelty policy's own cycle
     wins = 0
     for trial in range(1, episodes + 1):
         world.reset(trial, missions=missions)
         for _ in range(world.trial_length):
-            if cycle:
-                order = order or [int(p) for p in rng.permutation(n)]
-                policy = order.pop()
-            else:
-                policy = int(rng.integers(n))
+            policy = int(cycle.next_policy(names, rng)) if shuffled else int(rng.integers(n))
             outcome = world.step(policy)
             if outcome.terminal or outcome.truncated:
                 break
@@ -48,8 +46,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     print(f"{args.world}, {args.episodes} episodes, seed {args.seed}")
-    for label, cycle in (("shuffled cycles (novelty)", True), ("uniformly random", False)):
-        rate = success_rate(args.world, args.episodes, args.seed, cycle=cycle)
+    for label, shuffled in (("shuffled cycles (novelty)", True), ("uniformly random", False)):
+        rate = success_rate(args.world, args.episodes, args.seed, shuffled=shuffled)
         print(f"  {label:<26} success {rate:.2f}")
 
 
