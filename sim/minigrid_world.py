@@ -93,6 +93,7 @@ from emdb_kg.errors import ConfigError
 from emdb_kg.loop.world import Mission, StepOutcome, TrialStart
 from emdb_kg.runs.subgoals import KnownSubgoal
 from sim.env_seed import EnvSeed
+from sim.facts import Phrase, agreed_phrases, fact_predicate
 from sim.planning import fewest_steps, shortest_path
 
 __all__ = [
@@ -129,6 +130,16 @@ _NEEDS = {
 }
 _DOORKEY = re.compile(r"^MiniGrid-DoorKey-(\d+)x(\d+)-v0$")
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.\-]+")
+
+_PHRASES: tuple[Phrase, ...] = (
+    ("carrying_key", "key carried", "hands empty"),
+    ("door_open", "door open", None),
+    ("door_locked", "door locked", None),
+    ("facing_key", "facing the key", None),
+    ("facing_door", "facing the door", None),
+    ("at_goal", "at the goal", None),
+)
+"""The words of a goal's label, for the facts nearly all of its states share."""
 
 Step = Callable[[int], tuple[Any, Any, bool, bool, Any]]
 Cell = tuple[int, int]
@@ -243,13 +254,6 @@ def _execute(actions: Sequence[int], step: Step) -> tuple[int, float, bool, bool
         if terminated or truncated:
             break
     return steps, reward, bool(terminated), bool(truncated)
-
-
-def _fact(
-    facts: Callable[[np.ndarray], dict[str, np.ndarray]], name: str
-) -> Callable[[np.ndarray], np.ndarray]:
-    """The predicate ``name`` of ``facts``."""
-    return lambda points: facts(points)[name]
 
 
 def _primitive(action: int) -> Callable[[Any], list[int]]:
@@ -544,7 +548,9 @@ class MiniGridWorld:
         ]
         present = [(fact, label) for kind, fact, label in chain if kind in self.present]
         return [
-            KnownSubgoal(fact, label, _fact(self.facts, fact), terminal=i == len(present) - 1)
+            KnownSubgoal(
+                fact, label, fact_predicate(self.facts, fact), terminal=i == len(present) - 1
+            )
             for i, (fact, label) in enumerate(present)
         ]
 
@@ -554,24 +560,7 @@ class MiniGridWorld:
         if x.shape[0] == 0:
             return ""
         facts = self.facts(x)
-        phrases = (
-            ("carrying_key", "key carried", "hands empty"),
-            ("door_open", "door open", None),
-            ("door_locked", "door locked", None),
-            ("facing_key", "facing the key", None),
-            ("facing_door", "facing the door", None),
-            ("at_goal", "at the goal", None),
-        )
-        parts = []
-        for fact, yes, no in phrases:
-            if fact not in facts:
-                continue
-            share = float(np.mean(facts[fact]))
-            if share >= agreement:
-                parts.append(yes)
-            elif no is not None and share <= 1.0 - agreement:
-                parts.append(no)
-        return ", ".join(parts)
+        return ", ".join(agreed_phrases(facts, _PHRASES, agreement))
 
     def describe_effect(self, dimension: int) -> str:
         """The label of the goal that recreates a jump of perceived value ``dimension``."""

@@ -68,6 +68,7 @@ from emdb_kg.errors import ConfigError
 from emdb_kg.loop.world import Mission, StepOutcome, TrialStart
 from emdb_kg.runs.subgoals import KnownSubgoal
 from sim.env_seed import EnvSeed
+from sim.facts import Phrase, agreed_phrases, fact_predicate
 from sim.planning import fewest_steps, shortest_path
 
 __all__ = [
@@ -106,6 +107,14 @@ ABOARD = 4
 
 Decoded = tuple[int, int, int, int]
 _INDEX = {name: i for i, name in enumerate(PERCEPTION_NAMES)}
+
+
+_PHRASES: tuple[Phrase, ...] = (
+    ("passenger_aboard", "passenger aboard", "passenger waiting"),
+    ("at_passenger", "at the passenger", None),
+    ("at_destination", "at the destination", None),
+)
+"""The words of a goal's label, for the facts nearly all of its states share."""
 
 
 class TaxiWorld:
@@ -316,7 +325,9 @@ class TaxiWorld:
             ("delivered", "Passenger delivered"),
         )
         return [
-            KnownSubgoal(name, label, _fact(self.facts, name), terminal=i == len(chain) - 1)
+            KnownSubgoal(
+                name, label, fact_predicate(self.facts, name), terminal=i == len(chain) - 1
+            )
             for i, (name, label) in enumerate(chain)
         ]
 
@@ -326,17 +337,7 @@ class TaxiWorld:
         if x.shape[0] == 0:
             return ""
         facts = self.facts(x)
-        parts = []
-        for name, yes, no in (
-            ("passenger_aboard", "passenger aboard", "passenger waiting"),
-            ("at_passenger", "at the passenger", None),
-            ("at_destination", "at the destination", None),
-        ):
-            share = float(np.mean(facts[name]))
-            if share >= agreement:
-                parts.append(yes)
-            elif no is not None and share <= 1.0 - agreement:
-                parts.append(no)
+        parts = agreed_phrases(facts, _PHRASES, agreement)
         cells = np.rint(x[:, :2] * 4).astype(int)
         for landmark, loc in zip(LANDMARKS, self.locs, strict=True):
             if float(np.mean(np.all(cells == loc, axis=1))) >= agreement:
@@ -351,13 +352,6 @@ class TaxiWorld:
             "passenger_location": "Passenger moved",
         }
         return fixed.get(name, f"Effect on {name} recreated")
-
-
-def _fact(
-    facts: Callable[[np.ndarray], dict[str, np.ndarray]], name: str
-) -> Callable[[np.ndarray], np.ndarray]:
-    """The predicate ``name`` of ``facts``."""
-    return lambda points: facts(points)[name]
 
 
 def _primitive(action: int) -> Callable[[int], list[int]]:
