@@ -639,3 +639,20 @@ def test_box_strategy_samples_respect_the_margin(box: Box) -> None:
     rng = np.random.default_rng(0)
     assert box.contains(sample_inside(box, 200, rng)).all()
     assert not box.contains(sample_outside(box, 200, rng), margin=0.0799).any()
+
+
+def test_confidence_is_read_only_and_follows_every_history() -> None:
+    """confidence() is served again until a history changes, and always equals the windows."""
+    bank = ClassifierBank(PerceptionConfig(history=4))
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        bank.add_class()
+    first = bank.confidence()
+    assert bank.confidence() is first and not first.flags.writeable
+    for x in rng.random((12, 10), dtype=np.float32):
+        k = int(x[9] * 3)
+        bank.add_sample(k, x, bool(x[0] > 0.5))
+        window = [bank._hist_sum[j] / bank._hist_size[j] for j in range(len(bank))]
+        np.testing.assert_array_equal(bank.confidence(), window)
+    bank.add_class(history=2)
+    assert bank.confidence().shape == (4,)

@@ -121,6 +121,7 @@ class ClassifierBank:
         self._has_antipoints = np.zeros(0, dtype=bool)  # has ever stored an antipoint
         self._hist_size = np.zeros(0, dtype=np.int64)
         self._hist_sum = np.zeros(0, dtype=np.int64)
+        self._confidence: np.ndarray | None = None  # confidence() until a history changes
         self._histories: list[deque[bool]] = []
         self._class_seeds: list[int] = []
         self._stores: list[PointStore] = []  # every point of each class, for containment
@@ -188,6 +189,7 @@ class ClassifierBank:
         self._buf_n[k] = self._buf_head[k] = self._n_points[k] = 0
         self._has_points[k] = self._has_antipoints[k] = False
         self._hist_size[k], self._hist_sum[k] = history, 0
+        self._confidence = None
         self._histories.append(deque(maxlen=history))
         self._stores.append(PointStore(self.config.point_store, self.config.input_dim))
         self._class_seeds.append(int(seed))
@@ -401,6 +403,7 @@ class ClassifierBank:
             self._hist_sum[k] -= 1
         history.append(hit)
         self._hist_sum[k] += int(hit)
+        self._confidence = None
 
     def _store(self, k: int, x: torch.Tensor, label: bool) -> None:
         """Write one sample into k's ring, evicting the oldest when full."""
@@ -501,9 +504,16 @@ class ClassifierBank:
     # ------------------------------------------------------------ confidence
 
     def confidence(self) -> np.ndarray:
-        """Every class's confidence (K,) float64: hits in its window / window size."""
-        k = self._k
-        return self._hist_sum[:k] / self._hist_size[:k]
+        """Every class's confidence (K,) float64: hits in its window / window size.
+
+        Read-only, and the same array until some class's history changes: the loop's
+        internal policies ask for it several times an iteration.
+        """
+        if self._confidence is None:
+            k = self._k
+            self._confidence = self._hist_sum[:k] / self._hist_size[:k]
+            self._confidence.flags.writeable = False
+        return self._confidence
 
     def confidence_of(self, k: int) -> float:
         """Class k's confidence (see :meth:`confidence`)."""
@@ -645,6 +655,7 @@ class ClassifierBank:
             for h, n in zip(state["histories"], self._hist_size[:k], strict=True)
         ]
         self._hist_sum[:k] = [sum(h) for h in self._histories]
+        self._confidence = None
         held = self._buf_y[:k] > 0.5
         slots = torch.arange(self.config.buffer_size)[None, :]
         valid = slots < torch.from_numpy(self._buf_n[:k].copy())[:, None]
