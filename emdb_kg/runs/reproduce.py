@@ -57,10 +57,12 @@ class RunSummary:
 
 
 def _run_task(method: str, index: int, seed: int, trials: int, out: str) -> RunSummary:
-    """One run, in a worker: run it, write its folder, return its series."""
+    """One run, in a worker: run it, write its folder, return its series (with the wall time
+    as ``run.json`` recorded it, so a redraw reads back exactly what the summary used)."""
     import torch
 
     from emdb_kg.config import preset
+    from emdb_kg.runs.experiments import read_run_seconds
 
     torch.set_num_threads(1)
     result = run_one(preset(method), seed, trials=trials)
@@ -72,7 +74,7 @@ def _run_task(method: str, index: int, seed: int, trials: int, out: str) -> RunS
         [r.iterations for r in result.trials],
         [r.optimal_steps for r in result.trials],
         [r.phase for r in result.trials],
-        result.seconds,
+        read_run_seconds(folder),
         str(folder),
     )
 
