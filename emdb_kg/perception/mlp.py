@@ -169,7 +169,28 @@ def epoch_orders(generator: torch.Generator, epochs: int, n: int) -> torch.Tenso
     batches of an epoch are consecutive slices of its row (the last one may be
     short), as in Keras' ``fit(shuffle=True)``.
     """
-    return torch.rand((epochs, n), generator=generator).argsort(dim=1)
+    keys = torch.rand((epochs, n), generator=generator)
+    return torch.from_numpy(_argsort_rows(keys))
+
+
+def _argsort_rows(keys: torch.Tensor) -> np.ndarray:
+    """``keys.argsort(dim=1)`` of uniform keys in [0, 1), exactly, at a fraction of its time.
+
+    A non-negative float32 orders like its bit pattern, so ``bits << shift | index`` is
+    a unique int64 per key whose sort (numpy's, vectorised) gives the keys' order.
+    Keys that are equal (about one row in 200 at n = 400) have an order that only
+    torch's own unstable sort defines, so such rows are sorted by torch itself.
+    """
+    n = keys.shape[1]
+    shift = max(1, (n - 1).bit_length())
+    bits = keys.numpy().view(np.int32).astype(np.int64)
+    packed = np.sort((bits << shift) | np.arange(n, dtype=np.int64), axis=1)
+    order = packed & ((1 << shift) - 1)
+    ordered = packed >> shift
+    tied = np.flatnonzero((ordered[:, 1:] == ordered[:, :-1]).any(axis=1))
+    if tied.size:
+        order[tied] = keys[torch.from_numpy(tied)].argsort(dim=1).numpy()
+    return order
 
 
 def _glorot(generator: torch.Generator, fan_in: int, fan_out: int) -> torch.Tensor:
@@ -457,28 +478,27 @@ class TorchMLP:
         buf_y = ys.index_select(0, rows)
 
         # the schedule: for each class and step, B slots into its FIFO and their weights
-        slot_of = torch.zeros((kk, steps, batch), dtype=torch.int64)
-        weight = torch.zeros((kk, steps, batch), dtype=_DTYPE)
+        # (padding past a FIFO's last sample keeps slot 0 and weight 0)
+        slot_of = np.zeros((kk, steps, batch), dtype=np.int64)
+        weight = np.zeros((kk, steps, batch), dtype=np.float32)
+        labels_of = buf_y.numpy()
         for j, k in enumerate(classes):
             n, nb = held[j], n_batches[j]
-            orders = epoch_orders(self._generators[k], epochs, n)
-            labels = buf_y[j, :n]
-            n1 = int(labels.sum().item())
+            orders = epoch_orders(self._generators[k], epochs, n).numpy()
+            labels = labels_of[j, :n]
+            n1 = int(labels.sum())
             n0 = n - n1
             if cfg.class_balanced:
                 w1 = n / (2.0 * n1) if n1 else 1.0
                 w0 = n / (2.0 * n0) if n0 else 1.0
             else:
                 w1 = w0 = 1.0
-            padded = torch.full((epochs, nb * batch), -1, dtype=torch.int64)
-            padded[:, :n] = orders
-            padded = padded.view(epochs * nb, batch)
-            valid = padded >= 0
-            sizes = valid.sum(dim=1, keepdim=True).to(_DTYPE)
-            slots = padded.clamp(min=0)
-            w = torch.where(labels[slots] > 0.5, w1, w0) * valid / sizes
-            slot_of[j, : total[j]] = slots
-            weight[j, : total[j]] = w
+            # each sample's weight over the size of the batch it falls in
+            sizes = np.minimum(batch, n - np.arange(n) // batch * batch).astype(np.float32)
+            positive = labels[orders] > 0.5
+            w = np.where(positive, np.float32(w1), np.float32(w0)) / sizes
+            slot_of[j, : total[j]].reshape(epochs, nb * batch)[:, :n] = orders
+            weight[j, : total[j]].reshape(epochs, nb * batch)[:, :n] = w
 
         flat = torch.cat([t.index_select(0, idx).reshape(kk, -1) for t in self._layers], dim=1)
         m = self._adam_m.index_select(0, idx)
@@ -486,7 +506,7 @@ class TorchMLP:
         step_count = self._adam_steps.index_select(0, idx)
         run = fused.FusedAdamRun if fused.use_fused(self.config.kernel) else _AdamRun
         run(self.config, self._layout, flat, m, v, step_count).run(
-            buf_x, buf_y, slot_of, weight, total
+            buf_x, buf_y, torch.from_numpy(slot_of), torch.from_numpy(weight), total
         )
         params = self._layout.views(flat)
         for i, t in enumerate(self._layers):
