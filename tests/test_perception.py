@@ -656,3 +656,19 @@ def test_confidence_is_read_only_and_follows_every_history() -> None:
         np.testing.assert_array_equal(bank.confidence(), window)
     bank.add_class(history=2)
     assert bank.confidence().shape == (4,)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 400), st.integers(1, 2000), st.integers(0, 2**31))
+def test_epoch_orders_are_torchs_argsort(n: int, levels: int, seed: int) -> None:
+    """The epoch orders are exactly ``argsort`` of the class's uniform keys, tied keys included
+    (few levels make ties in most rows; torch's unstable order for them is kept)."""
+    from emdb_kg.perception.mlp import _argsort_rows
+
+    generator = torch.Generator().manual_seed(seed)
+    keys = torch.randint(0, levels, (50, n), generator=generator).float() / levels
+    assert torch.equal(torch.from_numpy(_argsort_rows(keys)), keys.argsort(dim=1))
+    generator.manual_seed(seed)
+    drawn = epoch_orders(generator, 50, n)
+    generator.manual_seed(seed)
+    assert torch.equal(drawn, torch.rand((50, n), generator=generator).argsort(dim=1))
