@@ -112,8 +112,9 @@ class ClassifierBank:
         self._trained_at = np.zeros(0, dtype=np.int64)  # the version each class's weights date from
         self._revision = 0  # bumped whenever any class's activation may have changed
         size, dim = self.config.buffer_size, self.config.input_dim
-        self._buf_x = torch.zeros(0, size, dim, dtype=_DTYPE)
-        self._buf_y = torch.zeros(0, size, dtype=_DTYPE)
+        # the FIFOs as numpy arrays: a sample's write is a few element stores, not torch calls
+        self._buf_x = np.zeros((0, size, dim), dtype=np.float32)
+        self._buf_y = np.zeros((0, size), dtype=np.float32)
         self._buf_n = np.zeros(0, dtype=np.int64)  # samples held (<= buffer_size)
         self._buf_head = np.zeros(0, dtype=np.int64)  # next slot to write
         self._n_points = np.zeros(0, dtype=np.int64)  # points held in the FIFO
@@ -413,10 +414,11 @@ class ClassifierBank:
             self._n_points[k] -= int(self._buf_y[k, slot] > 0.5)
         else:
             self._buf_n[k] += 1
-        self._buf_x[k, slot] = x
+        values = x.numpy()
+        self._buf_x[k, slot] = values
         self._buf_y[k, slot] = 1.0 if label else 0.0
         if label:
-            self._stores[k].add(x.numpy())
+            self._stores[k].add(values)
         self._n_points[k] += int(label)
         self._buf_head[k] = (slot + 1) % size
         flags = self._has_points if label else self._has_antipoints
@@ -434,9 +436,9 @@ class ClassifierBank:
     def samples(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         """k's FIFO, oldest first: states (n, D) and labels (n,) bool."""
         k = self._check(k)
-        order = torch.as_tensor(self._order(k))
-        xs = self._buf_x[k].index_select(0, order).numpy().copy()
-        ys = self._buf_y[k].index_select(0, order).numpy() > 0.5
+        order = self._order(k)
+        xs = self._buf_x[k][order]
+        ys = self._buf_y[k][order] > 0.5
         return xs, ys
 
     def positives(self, k: int) -> np.ndarray:
@@ -478,14 +480,13 @@ class ClassifierBank:
             dim = self.config.input_dim
             stack = np.concatenate(parts) if parts else np.zeros((0, dim), np.float32)
             return stack, owner_stored, support_stored
-        idx = torch.from_numpy(chosen)
-        held = torch.from_numpy(self._buf_n[chosen])
-        slots = torch.arange(self.config.buffer_size)
-        mask = (slots[None, :] < held[:, None]) & (self._buf_y.index_select(0, idx) > 0.5)
-        points = self._buf_x.index_select(0, idx)[mask]
-        owner = mask.nonzero()[:, 0]
-        support = mask.sum(dim=1)
-        return points.numpy(), owner.numpy(), support.numpy().astype(np.int64)
+        held = self._buf_n[chosen]
+        slots = np.arange(self.config.buffer_size)
+        mask = (slots[None, :] < held[:, None]) & (self._buf_y[chosen] > 0.5)
+        points = self._buf_x[chosen][mask]
+        owner = np.nonzero(mask)[0].astype(np.int64)
+        support = mask.sum(axis=1).astype(np.int64)
+        return points, owner, support
 
     def stored_points(self, k: int) -> np.ndarray:
         """Every point class k stored since it was created (up to ``point_store``), oldest
@@ -544,13 +545,7 @@ class ClassifierBank:
             return []
         trained = sorted(chosen)
         self._pending -= chosen
-        idx = torch.as_tensor(trained)
-        self._model.train(
-            trained,
-            self._buf_x.index_select(0, idx).numpy(),
-            self._buf_y.index_select(0, idx).numpy(),
-            self._buf_n[trained],
-        )
+        self._model.train(trained, self._buf_x[trained], self._buf_y[trained], self._buf_n[trained])
         self._version += 1
         self._trained_at[trained] = self._version
         self._revision += 1
@@ -612,8 +607,8 @@ class ClassifierBank:
             "seed": self.seed,
             "generator": self._generator.get_state(),
             "n_classes": k,
-            "buffer_x": self._buf_x[:k].clone(),
-            "buffer_y": self._buf_y[:k].clone(),
+            "buffer_x": torch.from_numpy(self._buf_x[:k].copy()),
+            "buffer_y": torch.from_numpy(self._buf_y[:k].copy()),
             "buffer_n": torch.from_numpy(self._buf_n[:k].copy()),
             "buffer_head": torch.from_numpy(self._buf_head[:k].copy()),
             "has_points": torch.from_numpy(self._has_points[:k].copy()),
@@ -643,8 +638,8 @@ class ClassifierBank:
         self._capacity = 0
         self._grow(max(_MIN_CAPACITY, k))
         self._k = k
-        self._buf_x[:k] = state["buffer_x"]
-        self._buf_y[:k] = state["buffer_y"]
+        self._buf_x[:k] = np.asarray(state["buffer_x"], dtype=np.float32)
+        self._buf_y[:k] = np.asarray(state["buffer_y"], dtype=np.float32)
         self._buf_n[:k] = np.asarray(state["buffer_n"])
         self._buf_head[:k] = np.asarray(state["buffer_head"])
         self._has_points[:k] = np.asarray(state["has_points"])
@@ -657,9 +652,8 @@ class ClassifierBank:
         self._hist_sum[:k] = [sum(h) for h in self._histories]
         self._confidence = None
         held = self._buf_y[:k] > 0.5
-        slots = torch.arange(self.config.buffer_size)[None, :]
-        valid = slots < torch.from_numpy(self._buf_n[:k].copy())[:, None]
-        self._n_points[:k] = (held & valid).sum(dim=1).numpy()
+        valid = np.arange(self.config.buffer_size)[None, :] < self._buf_n[:k, None]
+        self._n_points[:k] = (held & valid).sum(axis=1)
         self.seed = int(state["seed"])
         self._generator = torch.Generator()
         self._generator.set_state(state["generator"])
@@ -671,8 +665,8 @@ class ClassifierBank:
             if "point_stores" in state:
                 saved_points = np.asarray(state["point_stores"][j], dtype=np.float32)
             else:  # a state of version 2 kept no store: start it from the FIFO's points
-                fifo = self._buf_x[j, : int(self._buf_n[j])].numpy()
-                saved_points = fifo[self._buf_y[j, : int(self._buf_n[j])].numpy() > 0.5]
+                fifo = self._buf_x[j, : int(self._buf_n[j])]
+                saved_points = fifo[self._buf_y[j, : int(self._buf_n[j])] > 0.5]
             for point in saved_points:
                 store.add(point)
             self._stores.append(store)
