@@ -194,6 +194,17 @@ def apply_bottom_up_link(
     )
 
 
+@dataclass
+class _Marks:
+    """Which of a view's P-Nodes and goals prospection has learned, and each goal's published
+    confidence (0 until published), by the view's positions."""
+
+    view: MemoryView
+    pnode_learned: np.ndarray
+    goal_learned: np.ndarray
+    goal_published: np.ndarray
+
+
 class Prospection(InternalPolicy):
     """Links goals bottom-up from containment (see the module docstring)."""
 
@@ -208,6 +219,20 @@ class Prospection(InternalPolicy):
         self.links_pending = False
         self.pending: list[tuple[URIRef, URIRef, URIRef]] = []  # (upstream, goal, evidence)
         self.published: dict[URIRef, float] = {}  # a goal's confidence when last asked
+        self._marks: _Marks | None = None  # learned and published, as arrays of one view
+
+    def _marks_of(self, view: MemoryView) -> _Marks:
+        """``learned`` and ``published`` as arrays aligned with ``view`` (rebuilt only when
+        the view or the learned set changes), so an iteration's scan is vectorised."""
+        marks = self._marks
+        if marks is None or marks.view is not view:
+            marks = self._marks = _Marks(
+                view,
+                np.array([p in self.learned for p in view.pnodes], dtype=bool),
+                np.array([g in self.learned for g in view.goals], dtype=bool),
+                np.array([self.published.get(g, 0.0) for g in view.goals], dtype=np.float64),
+            )
+        return marks
 
     @property
     def _passes(self) -> bool:
@@ -273,8 +298,10 @@ class Prospection(InternalPolicy):
         active = np.flatnonzero(step.goals_before > agent.config.activation_threshold)
         if active.size:
             confidence = agent.bank.confidence()
+            marks = self._marks_of(view)
             for g in map(int, active):
-                self.published[view.goals[g]] = float(confidence[view.goal_class[g]])
+                value = float(confidence[view.goal_class[g]])
+                self.published[view.goals[g]] = marks.goal_published[g] = value
 
     def after_learning(self, agent: Agent) -> None:
         """A P-Node or a goal newly passing its threshold joins prospection: a pass (or,
@@ -286,24 +313,24 @@ class Prospection(InternalPolicy):
         agent.refresh_view()
         view = agent.view
         confidence = agent.bank.confidence()
+        marks = self._marks_of(view)
         newly: list[tuple[URIRef, float, bool]] = []
-        pnode_confidence = confidence[view.pnode_class]  # the scan is over the few above
-        for p in np.flatnonzero(pnode_confidence > cfg.min_pnode_confidence):
-            iri = view.pnodes[p]
-            if iri not in self.learned:
-                newly.append((iri, float(pnode_confidence[p]), False))
+        pnode_confidence = confidence[view.pnode_class]
+        passing = (pnode_confidence > cfg.min_pnode_confidence) & ~marks.pnode_learned
+        for p in np.flatnonzero(passing):
+            newly.append((view.pnodes[p], float(pnode_confidence[p]), False))
         # a goal with a class of its own reads it (it changes only when the goal is asked);
         # one without, when-asked, reads what its P-Node published when it was last asked
         goal_confidence = confidence[view.goal_class]
         if cfg.goal_confidence != "live":
-            for g in np.flatnonzero(~view.goal_own_class):
-                goal_confidence[g] = self.published.get(view.goals[g], 0.0)
-        for g in np.flatnonzero(goal_confidence > cfg.min_goal_confidence):
-            iri = view.goals[g]
-            if iri not in self.learned:
-                newly.append((iri, float(goal_confidence[g]), True))
+            borrowed = ~view.goal_own_class
+            goal_confidence[borrowed] = marks.goal_published[borrowed]
+        passing = (goal_confidence > cfg.min_goal_confidence) & ~marks.goal_learned
+        for g in np.flatnonzero(passing):
+            newly.append((view.goals[g], float(goal_confidence[g]), True))
         if not newly:
             return
+        self._marks = None
         for iri, conf, is_goal in newly:
             self.learned.add(iri)
             (self.learned_goals if is_goal else self.learned_pnodes).append(iri)
@@ -418,6 +445,7 @@ class Prospection(InternalPolicy):
         for row in agent.ltm.query("learned_classes").dicts():
             node = row["node"]
             if isinstance(node, URIRef) and node not in self.learned:
+                self._marks = None
                 self.learned.add(node)
                 (self.learned_goals if node in view.goal_pos else self.learned_pnodes).append(node)
 
@@ -440,6 +468,7 @@ class Prospection(InternalPolicy):
         self.links_pending = bool(state["links_pending"])
         self.pending = [(URIRef(u), URIRef(g), URIRef(e)) for u, g, e in state["pending"]]
         self.published = {URIRef(k): float(v) for k, v in state["published"].items()}
+        self._marks = None
 
 
 def _decided(ltm: LongTermMemory) -> set[tuple[URIRef, URIRef]]:
