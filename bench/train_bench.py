@@ -164,7 +164,7 @@ def shape_loop(mode: int, batch: int, iters: int, sgemm: int | None) -> tuple[fl
 
 
 def adam_loop(iters: int) -> float:
-    """Seconds per step of the kernel's exact Adam update alone (one class, all parameters)."""
+    """Seconds per step of the kernel's Adam update alone (one class, all parameters)."""
     lib = fused_training.library()
     if lib is None:
         raise RuntimeError("the fused training kernel is unavailable")
@@ -355,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{fused:>10.1f} {fused / peak:>8.0%} | {secs['reference'] / secs['fused']:>7.1f}x"
         )
     # one step of a full-FIFO event, split: its matrix products at the kernel's own rate,
-    # and exact Adam's update measured alone; the rest is gathers, sums and the output unit
+    # and Adam's update measured alone; the rest is gathers, sums and the output unit
     k_full = max(CLASSES)
     fifo = max(FIFOS)
     step = timings[(k_full, fifo)]["fused"] / (k_full * epochs * -(-fifo // BATCH))
@@ -365,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
         f"\none step of the fused kernel ({k_full} classes, FIFO {fifo}): {step * 1e6:.1f} µs ="
         f" products {products * 1e6:.1f} µs ({products / step:.0%}) + Adam {adam * 1e6:.1f} µs"
         f" ({adam / step:.0%}) + the rest {(step - products - adam) * 1e6:.1f} µs;"
-        f" with exact Adam a step reaches at most {products / (products + adam):.0%} of the peak"
+        f" with this Adam a step reaches at most {products / (products + adam):.0%} of the peak"
     )
     if args.whole_run:
         whole_run(args.whole_run)

@@ -239,8 +239,11 @@ def test_other_shapes_and_constants(
     assert_events_agree(recorded_events(monkeypatch, sizes, seed=7, rounds=2, config=config))
 
 
-def test_adam_is_torchs_fused_adam_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Where the gradient is exactly 0 in both kernels, Adam alone decides: the same bits.
+def test_adam_is_torchs_fused_adam_to_the_ulp(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the gradient is exactly 0 in both kernels, Adam alone decides: the moments are
+    torch's bits, each parameter's step within a few ulps of torch's quotient (its
+    denominator, with the bias correction as a product, within about 1.5 ulps of torch's;
+    the reciprocal and the product within about 1.5 more), most within one.
 
     With every weight 0 every hidden unit is dead, so every gradient is
     exactly 0 but the output bias's (a sum over the batch, rounded
@@ -261,8 +264,12 @@ def test_adam_is_torchs_fused_adam_bit_for_bit(monkeypatch: pytest.MonkeyPatch) 
     got = event.run(fused_training.FusedAdamRun)
     assert torch.equal(ref[3], got[3])
     assert not torch.equal(ref[0][:, :-1], flat[:, :-1]), "Adam moved nothing"
-    for a, b in zip(ref[:3], got[:3], strict=True):
+    for a, b in zip(ref[1:3], got[1:3], strict=True):
         assert torch.equal(a[:, :-1], b[:, :-1])
+    theirs, ours = ref[0][:, :-1].numpy(), got[0][:, :-1].numpy()
+    ulps = np.abs(ours - theirs) / np.spacing(np.abs(theirs))
+    assert float(ulps.max()) <= 4.0, float(ulps.max())
+    assert float(ulps.mean()) <= 1.0, float(ulps.mean())
     assert class_error(ref, got, 0) <= 1.0
 
 

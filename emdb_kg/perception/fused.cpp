@@ -14,7 +14,7 @@
 #include <cstdlib>
 #include <cstring>
 #if defined(__x86_64__) || defined(__i386__)
-#include <xmmintrin.h>
+#include <immintrin.h>
 #endif
 
 namespace {
@@ -230,14 +230,18 @@ struct Net {
     }
 };
 
-// torch's fused Adam (aten/src/ATen/native/cpu/FusedAdamKernel.cpp, float, no weight
-// decay, no amsgrad) operation for operation: bias corrections in double, then
+// Adam as torch's fused Adam computes it (aten/src/ATen/native/cpu/FusedAdamKernel.cpp,
+// float, no weight decay, no amsgrad), the moments operation for operation:
 //   m = fma(c1, g - m, m)               (exp_avg.lerp_(grad, 1 - beta1))
 //   v = fma(c2 * g, g, v * beta2)
-//   p = p + (-step_size * m) / (sqrt(v) / sqrt(bc2) + eps)
-// with every constant rounded to float as torch rounds it.
+// and the step without torch's two divisions, which bound it (a vector's sqrt and two
+// divisions took about 30 cycles, a fifth of a training step):
+//   p = p + (-step_size * m) * recip(sqrt(v) * (1 / sqrt(bc2)) + eps)
+// where recip, with AVX-512, is the 14-bit reciprocal estimate refined by one Newton
+// step (elsewhere a true division). A step lands within a few ulps of torch's, most
+// within one; the constants are rounded to float as torch rounds them.
 struct AdamConst {
-    float coeff, c2, beta2, bc2_sqrt, eps, neg_step;
+    float coeff, c2, beta2, inv_bc2_sqrt, eps, neg_step;
     bool small;
 };
 
@@ -250,35 +254,45 @@ AdamConst adam_constants(double lr, double beta1, double beta2, double eps, doub
     k.coeff = k.small ? c1 : c1 - 1.0f;
     k.c2 = static_cast<float>(1.0 - beta2);
     k.beta2 = static_cast<float>(beta2);
-    k.bc2_sqrt = static_cast<float>(std::sqrt(bc2));
+    k.inv_bc2_sqrt = static_cast<float>(1.0 / std::sqrt(bc2));
     k.eps = static_cast<float>(eps);
     k.neg_step = static_cast<float>(-(lr / bc1));
     return k;
 }
 
+// The moments and the step of one parameter (the form without the vector unit).
+inline void adam_one(const AdamConst& k, float& p, float g, float& m, float& v) {
+    const float md = std::fma(k.coeff, g - m, k.small ? m : g);
+    const float vd = std::fma(k.c2 * g, g, v * k.beta2);
+    m = md;
+    v = vd;
+    p = p + (k.neg_step * md) / (std::sqrt(vd) * k.inv_bc2_sqrt + k.eps);
+}
+
 void adam(const AdamConst& k, int64_t size, float* __restrict p, const float* __restrict g,
           float* __restrict m, float* __restrict v) {
-    const float coeff = k.coeff, c2 = k.c2, beta2 = k.beta2, bc2_sqrt = k.bc2_sqrt;
-    const float eps = k.eps, neg_step = k.neg_step;
-    if (k.small) {
-        for (int64_t d = 0; d < size; ++d) {
-            const float gd = g[d];
-            const float md = std::fma(coeff, gd - m[d], m[d]);
-            const float vd = std::fma(c2 * gd, gd, v[d] * beta2);
-            m[d] = md;
-            v[d] = vd;
-            p[d] = p[d] + (neg_step * md) / (std::sqrt(vd) / bc2_sqrt + eps);
-        }
-    } else {
-        for (int64_t d = 0; d < size; ++d) {
-            const float gd = g[d];
-            const float md = std::fma(coeff, gd - m[d], gd);
-            const float vd = std::fma(c2 * gd, gd, v[d] * beta2);
-            m[d] = md;
-            v[d] = vd;
-            p[d] = p[d] + (neg_step * md) / (std::sqrt(vd) / bc2_sqrt + eps);
-        }
+    int64_t d = 0;
+#if defined(__AVX512F__)
+    const __m512 coeff = _mm512_set1_ps(k.coeff), c2 = _mm512_set1_ps(k.c2);
+    const __m512 beta2 = _mm512_set1_ps(k.beta2), inv = _mm512_set1_ps(k.inv_bc2_sqrt);
+    const __m512 eps = _mm512_set1_ps(k.eps), neg_step = _mm512_set1_ps(k.neg_step);
+    const __m512 one = _mm512_set1_ps(1.0f);
+    for (; d + kLanes <= size; d += kLanes) {
+        const __m512 gd = _mm512_loadu_ps(g + d), m0 = _mm512_loadu_ps(m + d);
+        const __m512 md = _mm512_fmadd_ps(coeff, _mm512_sub_ps(gd, m0), k.small ? m0 : gd);
+        const __m512 vd =
+            _mm512_fmadd_ps(_mm512_mul_ps(c2, gd), gd, _mm512_mul_ps(_mm512_loadu_ps(v + d), beta2));
+        _mm512_storeu_ps(m + d, md);
+        _mm512_storeu_ps(v + d, vd);
+        // 1 / denom: the 14-bit estimate and one Newton step
+        const __m512 denom = _mm512_fmadd_ps(_mm512_sqrt_ps(vd), inv, eps);
+        const __m512 r0 = _mm512_rcp14_ps(denom);
+        const __m512 r = _mm512_fmadd_ps(r0, _mm512_fnmadd_ps(denom, r0, one), r0);
+        const __m512 num = _mm512_mul_ps(neg_step, md);
+        _mm512_storeu_ps(p + d, _mm512_fmadd_ps(num, r, _mm512_loadu_ps(p + d)));
     }
+#endif
+    for (; d < size; ++d) adam_one(k, p[d], g[d], m[d], v[d]);
 }
 
 // Scratch memory kept between calls, one block per thread: a fresh block of
