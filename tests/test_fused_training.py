@@ -27,8 +27,8 @@ parameter tolerance can hold for such a class, whatever the kernel. So each
 class must agree or, having parted, stay finite and within ``CHAOS_BOUND``;
 and over a population the median class must agree to a tenth of the
 tolerance, with no more classes parted than one ulp parts the reference
-from itself. Adam itself is torch's fused Adam operation for operation,
-checked bit for bit.
+from itself. Adam's moments are torch's fused Adam's bits, its step within a
+few ulps of torch's (checked where Adam alone decides).
 """
 
 from __future__ import annotations

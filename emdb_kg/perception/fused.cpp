@@ -713,8 +713,8 @@ int emdb_shape_loop(int n_layers, const int64_t* dims, int64_t batch, int64_t it
 }
 
 // `iters` Adam steps of one network (the padded layout) on a fixed gradient, and
-// nothing else: what one training step's exact Adam update costs on its own (its
-// square roots and divisions are not matrix arithmetic). Returns 0, or -1.
+// nothing else: what one training step's Adam update costs on its own (its square
+// roots and reciprocals are not matrix arithmetic). Returns 0, or -1.
 int emdb_adam_loop(int n_layers, const int64_t* dims, int64_t iters) {
     Net net;
     if (!net.init(n_layers, dims)) return -1;

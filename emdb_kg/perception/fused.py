@@ -16,14 +16,16 @@ call into a small C++ kernel (``fused.cpp`` beside this file):
 * the same network and loss: ReLU layers, a one-unit output, the gradient
   of the weighted BCE taken from the logit, ``w (sigmoid(z) - y)``, and the
   same hand-written backward pass;
-* Adam exactly as torch's fused CPU kernel computes it (bias corrections in
-  double, ``lerp`` as an FMA, epsilon added after dividing ``sqrt(v)`` by
-  ``sqrt(1 - beta2^t)``, every constant rounded to float as torch rounds it),
-  one step count per class.
+* Adam as torch's fused CPU kernel computes it (bias corrections in double,
+  ``lerp`` as an FMA, every constant rounded to float as torch rounds it; the
+  moments bit for bit), one step count per class; only the step's two
+  divisions, which bound it, are products here (by ``1 / sqrt(1 - beta2^t)``
+  and, with AVX-512, by a Newton-refined reciprocal estimate), each within
+  about an ulp of torch's quotient.
 
-Only the rounding of the forward and backward arithmetic differs from the
-reference (another summation order in the matrix products, FMAs, libm's
-``expf``); ``tests/test_fused_training.py`` bounds the difference, and shows
+Only rounding differs from the reference (another summation order in the
+matrix products, FMAs, libm's ``expf``, Adam's step within a few ulps);
+``tests/test_fused_training.py`` bounds the difference, and shows
 why over a whole event some classes part from the reference all the same
 (training is chaotic: one ulp of input parts the reference from itself as
 often). So a run's trial series can differ from one trained by the
@@ -79,14 +81,14 @@ _SOURCE_NAME = "fused.cpp"
 _COMPILERS = ("g++", "c++", "clang++")
 _FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-ffp-contract=fast", "-shared", "-fPIC")
 """``-fno-math-errno`` lets sqrt vectorise; contraction into FMAs is wanted in the
-matrix products, and the Adam code is written so that it contracts nothing."""
+matrix products, and Adam's moments are written as the explicit FMAs torch computes."""
 
 
 def _flags() -> list[str]:
     flags = list(_FLAGS)
     if platform.machine() in {"x86_64", "AMD64"}:
         # GCC's tuning for AVX-512 CPUs prefers 256-bit vectors in loops it vectorises
-        # itself (Adam); the kernel's explicit vectors are 512-bit anyway.
+        # itself; the kernel's explicit vectors are 512-bit anyway.
         flags.append("-mprefer-vector-width=512")
     return flags
 
