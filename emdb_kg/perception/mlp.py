@@ -493,10 +493,9 @@ class TorchMLP:
                 w0 = n / (2.0 * n0) if n0 else 1.0
             else:
                 w1 = w0 = 1.0
-            # each sample's weight over the size of the batch it falls in
+            # each sample's weight over the size of the batch it falls in, by position
             sizes = np.minimum(batch, n - np.arange(n) // batch * batch).astype(np.float32)
-            positive = labels[orders] > 0.5
-            w = np.where(positive, np.float32(w1), np.float32(w0)) / sizes
+            w = np.where(labels > 0.5, np.float32(w1), np.float32(w0))[orders] / sizes
             slot_of[j, : total[j]].reshape(epochs, nb * batch)[:, :n] = orders
             weight[j, : total[j]].reshape(epochs, nb * batch)[:, :n] = w
 
