@@ -141,6 +141,10 @@ class Agent:
         self._cnodes = np.zeros(0)
         self._perceived = 0  # counts the states perceived, so each has its own key
         self._classes_key: tuple[int, int] | None = None
+        # the last goal walk: its view, its inputs (drives' activations, floors), its result
+        self._goals_view: MemoryView | None = None
+        self._goals_key: tuple[tuple[tuple[str, float], ...], dict[int, float]] | None = None
+        self._goals_walked = np.zeros(0)
 
     # ------------------------------------------------------------ set-up
 
@@ -284,11 +288,15 @@ class Agent:
         """Every goal's activation: the maximum over its drive, its attenuated upstream
         goals and the floors the internal policies put under it."""
         view = self.view
-        acts = np.zeros(len(view.goals))
         floors: dict[int, float] = {}
         for policy in self.internal.values():
             for g, floor in policy.goal_floors(self).items():
                 floors[g] = max(floors.get(g, floor), floor)
+        # the walk below is over every goal: skipped while none of its inputs changed
+        key = (tuple((m, d.activation) for m, d in self.drives.items()), floors)
+        if view is self._goals_view and key == self._goals_key:
+            return self._goals_walked.copy()
+        acts = np.zeros(len(view.goals))
         for g in view.order:
             value = 0.0
             drive = view.goal_drive[g]
@@ -299,6 +307,7 @@ class Agent:
             if g in floors:
                 value = max(value, floors[g])
             acts[g] = value
+        self._goals_view, self._goals_key, self._goals_walked = view, key, acts.copy()
         return acts
 
     def _cnode_activations(self, classes: np.ndarray, goals: np.ndarray) -> np.ndarray:
