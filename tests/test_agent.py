@@ -155,3 +155,32 @@ def test_seed0_combined_links_scale_goal_under_classify_and_beats_top_down() -> 
     for run in (combined, top_down):  # an exact jump of one: no vanishing fruit's size
         labels = [str(row["label"]) for row in run.memory.query("goals").values()]
         assert labels and not any("fruit_size" in label for label in labels)
+
+
+def test_the_goal_walk_is_repeated_only_for_the_same_inputs() -> None:
+    """At every iteration of a combined run, the goal activations equal a fresh walk over
+    every goal (the remembered walk is reused only while its inputs are unchanged), and a
+    caller writing into the array it got changes nothing the agent remembers."""
+    from tests.helpers import fruit_shop_agent
+
+    agent = fruit_shop_agent(preset("combined"), seed=1, trials=60)
+    walk = agent.goal_activations
+    reused = 0
+
+    def checked() -> np.ndarray:
+        nonlocal reused
+        before = agent._goals_walked
+        acts = walk()
+        reused += int(agent._goals_walked is before)
+        remembered = (agent._goals_view, agent._goals_key, agent._goals_walked)
+        agent._goals_view = None  # forget the walk: the next call walks every goal
+        fresh = walk()
+        agent._goals_view, agent._goals_key, agent._goals_walked = remembered
+        assert np.array_equal(acts, fresh)
+        acts[:] = -1.0  # the caller's copy
+        return fresh
+
+    agent.goal_activations = checked  # type: ignore[method-assign]
+    while agent.trial < 60:
+        agent.run_trial()
+    assert reused > 0 and len(agent.view.goals) > 3
