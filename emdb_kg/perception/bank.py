@@ -219,12 +219,13 @@ class ClassifierBank:
 
     # ------------------------------------------------------------ evaluation
 
-    def _as_states(self, x: Any) -> tuple[torch.Tensor, bool]:
-        """x as a float32 (B, D) tensor, and whether it was a single state."""
+    def _as_states(self, x: Any) -> tuple[np.ndarray, bool]:
+        """x as a float32 (B, D) array (what the model and the FIFOs take), and whether it
+        was a single state."""
         if isinstance(x, np.ndarray) and x.shape == self._state_shape:  # the loop's case
             if x.dtype != np.float32:  # rounds to nearest, as torch.as_tensor would
                 x = x.astype(np.float32)
-            return torch.from_numpy(x).view(1, -1), True
+            return x.reshape(1, -1), True
         t = torch.as_tensor(x, dtype=_DTYPE)
         single = t.dim() == 1
         t = t.reshape(1, -1) if single else t
@@ -232,7 +233,7 @@ class ClassifierBank:
             raise ValueError(
                 f"expected states of {self.config.input_dim} values, got shape {tuple(t.shape)}"
             )
-        return t, single
+        return t.numpy(), single
 
     def activations(self, x: Any) -> np.ndarray:
         """Every class's activation for state(s) ``x``, with one batched forward.
@@ -247,14 +248,14 @@ class ClassifierBank:
         k = self._k
         if k == 0:
             return np.zeros((0,) if single else (0, states.shape[0]), dtype=np.float32)
-        key = states.numpy().tobytes() if single else b""
+        key = states.tobytes() if single else b""
         cached = self._cached_logits(key, states) if single else None
         if cached is not None:
             # the same state as one of the last two (a policy that changed nothing, or
             # the state again after learning: only the classes trained since are evaluated)
             out = torch.sigmoid(torch.from_numpy(cached)).numpy()
         else:
-            logits = self._model.logits(states.numpy())
+            logits = self._model.logits(states)
             threads = torch.get_num_threads()  # one thread, as the logits were computed
             if threads != 1:
                 torch.set_num_threads(1)
@@ -291,7 +292,7 @@ class ClassifierBank:
             return 0.0
         return float(torch.sigmoid(torch.tensor(z, dtype=_DTYPE)))
 
-    def _cached_logits(self, key: bytes, states: torch.Tensor) -> np.ndarray | None:
+    def _cached_logits(self, key: bytes, states: np.ndarray) -> np.ndarray | None:
         """Every class's logit at the state with bytes ``key`` (``states``, (1, D)), if it is
         one of the last two states evaluated: the saved logits, with those of the classes
         trained or added since evaluated again (a class's logit is the same bits alone as
@@ -308,12 +309,12 @@ class ClassifierBank:
             fresh = np.empty(k, dtype=np.float32)
             fresh[:n] = logits
             if redo.size:
-                fresh[redo] = self._model.logits(states.numpy(), redo)[:, 0]
+                fresh[redo] = self._model.logits(states, redo)[:, 0]
             self._logit_cache[i] = (key, self._version, fresh)
             return fresh
         return None
 
-    def _logit_one(self, k: int, states: torch.Tensor) -> float:
+    def _logit_one(self, k: int, states: np.ndarray) -> float:
         """Class k's network output for one state (``states``: (1, D), as
         :meth:`_as_states` gives it), as a logit (before the sigmoid).
 
@@ -324,10 +325,10 @@ class ClassifierBank:
         so whether the cache hit never changes a decision.
         """
         if self._logit_cache:
-            cached = self._cached_logits(states.numpy().tobytes(), states)
+            cached = self._cached_logits(states.tobytes(), states)
             if cached is not None:
                 return float(cached[k])
-        return float(self._model.logits(states.numpy(), np.array([k], dtype=np.int64))[0, 0])
+        return float(self._model.logits(states, np.array([k], dtype=np.int64))[0, 0])
 
     def raw_predict(self, x: Any, indices: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
         """The networks' outputs without the activation rules: (n, B) float32.
@@ -350,7 +351,7 @@ class ClassifierBank:
         """
         states, single = self._as_states(x)
         idx = None if indices is None else self._indices(indices)
-        result = self._model.logits(states.numpy(), idx)
+        result = self._model.logits(states, idx)
         return result[:, 0] if single else result
 
     # ------------------------------------------------------------ samples
@@ -406,7 +407,7 @@ class ClassifierBank:
         self._hist_sum[k] += int(hit)
         self._confidence = None
 
-    def _store(self, k: int, x: torch.Tensor, label: bool) -> None:
+    def _store(self, k: int, x: np.ndarray, label: bool) -> None:
         """Write one sample into k's ring, evicting the oldest when full."""
         size = self.config.buffer_size
         slot = int(self._buf_head[k])
@@ -414,11 +415,10 @@ class ClassifierBank:
             self._n_points[k] -= int(self._buf_y[k, slot] > 0.5)
         else:
             self._buf_n[k] += 1
-        values = x.numpy()
-        self._buf_x[k, slot] = values
+        self._buf_x[k, slot] = x
         self._buf_y[k, slot] = 1.0 if label else 0.0
         if label:
-            self._stores[k].add(values)
+            self._stores[k].add(x)
         self._n_points[k] += int(label)
         self._buf_head[k] = (slot + 1) % size
         flags = self._has_points if label else self._has_antipoints
