@@ -53,13 +53,16 @@ class Timers:
         self._nested: list[float] = []  # per open timed call: time in its timed callees
         self.counts = dict.fromkeys(WORK, 0)
 
-    def counting(self, what: str, function: Callable[..., Any]) -> Callable[..., Any]:
-        """``function`` with its calls counted under ``what`` (not timed)."""
+    def counting(
+        self, what: str, function: Callable[..., Any], amount: Callable[[Any], int]
+    ) -> Callable[..., Any]:
+        """``function`` with ``amount(result)`` of each call counted under ``what`` (not
+        timed)."""
 
         @functools.wraps(function)
         def counted(*args: Any, **kwargs: Any) -> Any:
             result = function(*args, **kwargs)
-            self.counts[what] += len(result) if what == "classes trained" else 1
+            self.counts[what] += amount(result)
             return result
 
         return counted
@@ -91,12 +94,14 @@ def _instrument(timers: Timers) -> list[tuple[Any, str, Any]]:
         patched.append((owner, name, original))
         setattr(owner, name, timers.wrap(category, original))
 
-    for owner, name, what in (
-        (bank_module.ClassifierBank, "add_sample", "samples added"),
-        (bank_module.ClassifierBank, "train_pending", "classes trained"),
-    ):
-        patched.append((owner, name, getattr(owner, name)))
-        setattr(owner, name, timers.counting(what, getattr(owner, name)))
+    counted: tuple[tuple[str, str, Callable[[Any], int]], ...] = (
+        ("add_sample", "samples added", lambda _marked: 1),
+        ("train_pending", "classes trained", len),  # it returns the classes it trained
+    )
+    for name, what, amount in counted:
+        original = getattr(bank_module.ClassifierBank, name)
+        patched.append((bank_module.ClassifierBank, name, original))
+        setattr(bank_module.ClassifierBank, name, timers.counting(what, original, amount))
     patch(bank_module.ClassifierBank, "train_pending", "training")
     patch(bank_module.ClassifierBank, "activations", "forward")
     patch(prospection, "containment_scores", "containment")
