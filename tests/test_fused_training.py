@@ -277,17 +277,18 @@ def test_the_bank_trains_with_the_chosen_kernel(monkeypatch: pytest.MonkeyPatch)
     """PerceptionConfig.kernel selects the kernel the bank trains with."""
     used: list[str] = []
 
-    class Fused(fused_training.FusedAdamRun):
-        def run(self, *args: Any) -> None:
-            used.append("fused")
-            super().run(*args)
+    train_event = fused_training.train_event
+
+    def fused_event(*args: Any) -> None:
+        used.append("fused")
+        train_event(*args)
 
     class Reference(perception._AdamRun):
         def run(self, *args: Any) -> None:
             used.append("reference")
             super().run(*args)
 
-    monkeypatch.setattr(fused_training, "FusedAdamRun", Fused)
+    monkeypatch.setattr(fused_training, "train_event", fused_event)
     monkeypatch.setattr(perception, "_AdamRun", Reference)
     states: dict[str, dict[str, Any]] = {}
     for kernel in ("reference", "fused"):

@@ -166,6 +166,16 @@ inline vf column_sum(const float* rows, int64_t ld, int64_t count, const float* 
 // Hidden layer l (1..L-1) has W_l (n[l-1] x p[l]) and b_l (p[l]), p = n padded to
 // 16; the one-unit output layer has w_out (p[L-1]) and b_out (16, value at 0).
 // Padding is zero and stays zero through Adam (zero gradient, zero moments).
+// Where the classes' parameters (or Adam moments) live: tensor i of W1, b1, W2, b2, ...
+// at address addr[i], class c's block of it at addr[i] + c * stride[i] floats, row-major
+// within the block (a weight fan_in x fan_out, a bias fan_out). The bank's per-layer
+// storage and a flat (k, P) row per class are both of this form.
+struct Layers {
+    const int64_t* addr;
+    const int64_t* stride;
+    float* at(int i, int64_t c) const { return reinterpret_cast<float*>(addr[i]) + c * stride[i]; }
+};
+
 struct Net {
     int n_layers = 0;  // L: weight layers, the last one with one unit
     int64_t n[kMaxLayers + 1] = {};
@@ -173,9 +183,6 @@ struct Net {
     int64_t off_w[kMaxLayers + 1] = {};
     int64_t off_b[kMaxLayers + 1] = {};
     int64_t size = 0;  // floats of the padded form
-    int64_t ref_w[kMaxLayers + 1] = {};
-    int64_t ref_b[kMaxLayers + 1] = {};
-    int64_t ref_size = 0;  // floats of the reference (flat) form
 
     bool init(int layers, const int64_t* dims) {
         if (layers < 1 || layers > kMaxLayers || dims[layers] != 1) return false;
@@ -185,48 +192,43 @@ struct Net {
             n[l] = dims[l];
             p[l] = padded(dims[l]);
         }
-        int64_t at = 0, ref = 0;
+        int64_t at = 0;
         for (int l = 1; l <= layers; ++l) {
-            ref_w[l] = ref;
-            ref += n[l - 1] * n[l];
-            ref_b[l] = ref;
-            ref += n[l];
             off_w[l] = at;
             at += l < layers ? n[l - 1] * p[l] : p[l - 1];
             off_b[l] = at;
             at += l < layers ? p[l] : kLanes;
         }
         size = at;
-        ref_size = ref;
         return true;
     }
 
-    // reference (flat) row <-> padded form
-    void unpack(const float* ref, float* pad) const {
+    // one class's layered form (see Layers) <-> the padded form
+    void unpack(const Layers& src, int64_t c, float* pad) const {
         std::memset(pad, 0, sizeof(float) * size);
         const int L = n_layers;
         for (int l = 1; l < L; ++l) {
+            const float* w = src.at(2 * (l - 1), c);
             for (int64_t r = 0; r < n[l - 1]; ++r) {
-                std::memcpy(pad + off_w[l] + r * p[l], ref + ref_w[l] + r * n[l],
-                            sizeof(float) * n[l]);
+                std::memcpy(pad + off_w[l] + r * p[l], w + r * n[l], sizeof(float) * n[l]);
             }
-            std::memcpy(pad + off_b[l], ref + ref_b[l], sizeof(float) * n[l]);
+            std::memcpy(pad + off_b[l], src.at(2 * l - 1, c), sizeof(float) * n[l]);
         }
-        std::memcpy(pad + off_w[L], ref + ref_w[L], sizeof(float) * n[L - 1]);
-        pad[off_b[L]] = ref[ref_b[L]];
+        std::memcpy(pad + off_w[L], src.at(2 * (L - 1), c), sizeof(float) * n[L - 1]);
+        pad[off_b[L]] = src.at(2 * L - 1, c)[0];
     }
 
-    void pack(const float* pad, float* ref) const {
+    void pack(const float* pad, const Layers& dst, int64_t c) const {
         const int L = n_layers;
         for (int l = 1; l < L; ++l) {
+            float* w = dst.at(2 * (l - 1), c);
             for (int64_t r = 0; r < n[l - 1]; ++r) {
-                std::memcpy(ref + ref_w[l] + r * n[l], pad + off_w[l] + r * p[l],
-                            sizeof(float) * n[l]);
+                std::memcpy(w + r * n[l], pad + off_w[l] + r * p[l], sizeof(float) * n[l]);
             }
-            std::memcpy(ref + ref_b[l], pad + off_b[l], sizeof(float) * n[l]);
+            std::memcpy(dst.at(2 * l - 1, c), pad + off_b[l], sizeof(float) * n[l]);
         }
-        std::memcpy(ref + ref_w[L], pad + off_w[L], sizeof(float) * n[L - 1]);
-        ref[ref_b[L]] = pad[off_b[L]];
+        std::memcpy(dst.at(2 * (L - 1), c), pad + off_w[L], sizeof(float) * n[L - 1]);
+        dst.at(2 * L - 1, c)[0] = pad[off_b[L]];
     }
 };
 
@@ -476,20 +478,23 @@ struct FlushDenormals {
 
 extern "C" {
 
-// Train k classes on their schedules. flat/m/v: (k, P) rows in the reference
-// layout; steps: (k,) float Adam step counts; buf_x (k, buf_size, D), buf_y
-// (k, buf_size); slot_of (k, n_steps, batch) int64 and weight (k, n_steps,
-// batch) float: sample slots and loss weights per step (weight 0 = padding,
-// which contributes exactly nothing); total (k,): the steps each class takes.
+// Train k classes on their schedules, in place. classes (k,): which classes of the
+// storage; par, m, v: the parameters and Adam's two moments in the layered form of
+// Layers (addresses and class strides, 2L each); steps: one float Adam step count per
+// class of the storage, at steps[c]; buf_x (k, buf_size, D), buf_y (k, buf_size):
+// the j-th class's FIFO; slot_of (k, n_steps, batch) int64 and weight (k, n_steps,
+// batch) float: sample slots and loss weights per step (weight 0 = padding, which
+// contributes exactly nothing); total (k,): the steps each class takes. The caller
+// vouches for the storage's shapes; the schedule is checked here.
 // Returns 0, or a negative code for arguments that do not fit.
-int emdb_train_event(int n_layers, const int64_t* dims, int64_t k, int64_t P, float* flat,
-                     float* m, float* v, float* steps, const float* buf_x, const float* buf_y,
-                     int64_t buf_size, const int64_t* slot_of, const float* weight,
-                     int64_t n_steps, int64_t batch, const int64_t* total, double lr,
-                     double beta1, double beta2, double eps) {
+int emdb_train_event(int n_layers, const int64_t* dims, int64_t k, const int64_t* classes,
+                     const int64_t* par_addr, const int64_t* par_stride, const int64_t* m_addr,
+                     const int64_t* m_stride, const int64_t* v_addr, const int64_t* v_stride,
+                     float* steps, const float* buf_x, const float* buf_y, int64_t buf_size,
+                     const int64_t* slot_of, const float* weight, int64_t n_steps, int64_t batch,
+                     const int64_t* total, double lr, double beta1, double beta2, double eps) {
     Net net;
     if (!net.init(n_layers, dims)) return -1;
-    if (net.ref_size != P) return -2;
     Work wk;
     if (!wk.init(net, batch)) return -3;
     // every argument is checked before anything is written
@@ -500,13 +505,15 @@ int emdb_train_event(int n_layers, const int64_t* dims, int64_t k, int64_t P, fl
             if (weight[at] != 0.0f && (slot_of[at] < 0 || slot_of[at] >= buf_size)) return -5;
         }
     }
+    const Layers par{par_addr, par_stride}, mom{m_addr, m_stride}, var{v_addr, v_stride};
     FlushDenormals flush;
     const int64_t D = net.n[0];
     for (int64_t j = 0; j < k; ++j) {
         if (total[j] == 0) continue;
-        net.unpack(flat + j * P, wk.par);
-        net.unpack(m + j * P, wk.m);
-        net.unpack(v + j * P, wk.v);
+        const int64_t c = classes[j];
+        net.unpack(par, c, wk.par);
+        net.unpack(mom, c, wk.m);
+        net.unpack(var, c, wk.v);
         const float* bx = buf_x + j * buf_size * D;
         const float* by = buf_y + j * buf_size;
         for (int64_t s = 0; s < total[j]; ++s) {
@@ -523,13 +530,13 @@ int emdb_train_event(int n_layers, const int64_t* dims, int64_t k, int64_t P, fl
             }
             transpose_weights(net, wk);
             gradient(net, wk, rows);
-            steps[j] += 1.0f;
-            const double t = static_cast<double>(steps[j]);
+            steps[c] += 1.0f;
+            const double t = static_cast<double>(steps[c]);
             adam(adam_constants(lr, beta1, beta2, eps, t), net.size, wk.par, wk.grad, wk.m, wk.v);
         }
-        net.pack(wk.par, flat + j * P);
-        net.pack(wk.m, m + j * P);
-        net.pack(wk.v, v + j * P);
+        net.pack(wk.par, par, c);
+        net.pack(wk.m, mom, c);
+        net.pack(wk.v, var, c);
     }
     return 0;
 }

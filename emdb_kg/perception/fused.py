@@ -4,8 +4,11 @@
 calls per Adam step; their dispatch makes a step cost 150-400 µs, several
 times its arithmetic (~3.4 MFLOP for a batch of 50 through 10-128-64-32-1,
 ~30 µs at this machine's rate for such shapes; ``bench/train_bench.py``).
-:class:`FusedAdamRun` runs the same event, with the same mechanism, in one
-call into a small C++ kernel (``fused.cpp`` beside this file):
+:func:`train_event` runs the same event, with the same mechanism, in one
+call into a small C++ kernel (``fused.cpp`` beside this file), in place on the
+bank's own per-layer storage (:class:`Stacks`), so an event copies no
+parameters in or out; :class:`FusedAdamRun` is the same call on flat rows, with
+``_AdamRun``'s interface, which the tests compare:
 
 * the same schedule, built outside the kernel by ``ClassifierBank._train``:
   per class and step the FIFO slots of the batch and their loss weights
@@ -51,6 +54,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import itertools
 import os
 import platform
 import shutil
@@ -69,7 +73,16 @@ if TYPE_CHECKING:
     from emdb_kg.perception.config import PerceptionConfig
     from emdb_kg.perception.mlp import _Layout
 
-__all__ = ["KERNELS", "FusedAdamRun", "FusedLogits", "available", "library", "use_fused"]
+__all__ = [
+    "KERNELS",
+    "FusedAdamRun",
+    "FusedLogits",
+    "Stacks",
+    "available",
+    "library",
+    "train_event",
+    "use_fused",
+]
 
 KERNELS = ("fused", "reference")
 """The training kernels ``PerceptionConfig.kernel`` names."""
@@ -181,10 +194,10 @@ def library() -> ctypes.CDLL | None:
         return None
     fn = lib.emdb_train_event
     ptr, i64 = ctypes.c_void_p, ctypes.c_int64
-    # n_layers, dims, k, P, flat, m, v, steps, buf_x, buf_y, buf_size,
-    # slot_of, weight, n_steps, batch, total, lr, beta1, beta2, eps
+    # n_layers, dims, k, classes, par/m/v (addresses, strides), steps, buf_x, buf_y,
+    # buf_size, slot_of, weight, n_steps, batch, total, lr, beta1, beta2, eps
     fn.argtypes = [
-        *(ctypes.c_int, ptr, i64, i64, ptr, ptr, ptr, ptr, ptr, ptr, i64),
+        *(ctypes.c_int, ptr, i64, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ptr, ptr, i64),
         *(ptr, ptr, i64, i64, ptr),
         *(ctypes.c_double,) * 4,
     ]
@@ -266,6 +279,128 @@ class FusedLogits:
         return out
 
 
+def _layered(tensors: Sequence[torch.Tensor], dims: Sequence[int], name: str) -> np.ndarray:
+    """The addresses and class strides (2, 2L) of per-layer tensors ``[W1, b1, ...]`` of
+    shapes (n, fan_in, fan_out) and (n, 1, fan_out), each class's block row-major: the
+    form ``emdb_train_event`` reads and writes in place (any class stride)."""
+    shapes = [s for a, b in itertools.pairwise(dims) for s in ((a, b), (1, b))]
+    if len(tensors) != len(shapes):
+        raise ValueError(f"{name}: expected {len(shapes)} layer tensors, got {len(tensors)}")
+    out = np.empty((2, len(shapes)), dtype=np.int64)
+    for i, (t, (rows, cols)) in enumerate(zip(tensors, shapes, strict=True)):
+        if (
+            t.dtype != torch.float32
+            or t.device.type != "cpu"
+            or t.dim() != 3
+            or tuple(t.shape[1:]) != (rows, cols)
+            or t.stride(2) != 1
+            or (rows > 1 and t.stride(1) != cols)
+            or t.stride(0) < rows * cols
+        ):
+            raise ValueError(f"{name}: layer tensor {i} is not a float32 ({rows}, {cols}) stack")
+        out[:, i] = (t.data_ptr(), t.stride(0))
+    return out
+
+
+class Stacks:
+    """Where the classes' parameters, Adam moments and step counts live, for the kernel.
+
+    ``params``, ``m`` and ``v``: per-layer stacks ``[W1, b1, ...]`` of shapes (n, fan_in,
+    fan_out) and (n, 1, fan_out), any class stride (the bank's storage, or views on flat
+    (k, P) rows); ``steps``: a float32 step count per stacked class. Checked and their
+    addresses taken once; valid while the tensors are (they are kept alive here).
+    """
+
+    def __init__(
+        self,
+        dims: Sequence[int],
+        params: Sequence[torch.Tensor],
+        m: Sequence[torch.Tensor],
+        v: Sequence[torch.Tensor],
+        steps: torch.Tensor,
+    ) -> None:
+        if len(dims) - 1 > MAX_LAYERS:
+            raise ValueError(f"the fused kernel takes at most {MAX_LAYERS} layers")
+        groups = ((params, "params"), (m, "m"), (v, "v"))
+        self.dims = np.array(dims, dtype=np.int64)
+        # (3, 2, 2L): per group its addresses and its class strides
+        self.layered = np.stack([_layered(t, dims, name) for t, name in groups])
+        if steps.dim() != 1:
+            raise ValueError("steps must be one count per stacked class")
+        self._steps = _ptr(steps, torch.float32, "steps")
+        self.count = min(steps.shape[0], *(t.shape[0] for group in groups for t in group[0]))
+        self._alive = (params, m, v, steps)
+        self._pointers = [
+            ctypes.c_void_p(self.layered[g, r].ctypes.data) for g in range(3) for r in range(2)
+        ]
+
+    def arguments(self) -> list[ctypes.c_void_p]:
+        """The six address/stride arrays and the step counts, as the kernel takes them."""
+        return [*self._pointers, self._steps]
+
+
+def train_event(
+    config: PerceptionConfig,
+    stacks: Stacks,
+    classes: np.ndarray,
+    buf_x: torch.Tensor,
+    buf_y: torch.Tensor,
+    slot_of: np.ndarray,
+    weight: np.ndarray,
+    total: Sequence[int],
+) -> None:
+    """One training event of ``classes`` (indices into ``stacks``) in one native call, in
+    place: ``buf_x`` (k, buffer, D) and ``buf_y`` (k, buffer) hold each class's FIFO in
+    the order of ``classes``; ``slot_of`` and ``weight`` (k, steps, B), contiguous, and
+    ``total`` (k,) are the schedule."""
+    lib = library()
+    if lib is None:
+        raise RuntimeError("the fused training kernel is unavailable (see the warning)")
+    dims = config.layer_dims
+    if tuple(stacks.dims) != tuple(dims):
+        raise ValueError("the stacks are of other widths")
+    picked = np.ascontiguousarray(classes, dtype=np.int64)
+    k = picked.shape[0]
+    if tuple(buf_x.shape) != (k, config.buffer_size, dims[0]) or tuple(buf_y.shape) != (
+        k,
+        config.buffer_size,
+    ):
+        raise ValueError("buffers do not match the classes")
+    if slot_of.shape != weight.shape or slot_of.ndim != 3 or slot_of.shape[0] != k:
+        raise ValueError("slot_of and weight must both be (k, steps, batch)")
+    if slot_of.dtype != np.int64 or weight.dtype != np.float32:
+        raise ValueError("slot_of must be int64 and weight float32")
+    if not (slot_of.flags.c_contiguous and weight.flags.c_contiguous):
+        raise ValueError("slot_of and weight must be contiguous")
+    if len(total) != k:
+        raise ValueError("total needs one entry per class")
+    if k and (picked.min() < 0 or picked.max() >= stacks.count):
+        raise ValueError("a class index is outside the stacks")
+    totals = np.array(total, dtype=np.int64)
+    beta1, beta2 = config.adam_betas
+    code = lib.emdb_train_event(
+        len(dims) - 1,
+        stacks.dims.ctypes.data,
+        k,
+        picked.ctypes.data,
+        *stacks.arguments(),
+        _ptr(buf_x, torch.float32, "buf_x"),
+        _ptr(buf_y, torch.float32, "buf_y"),
+        buf_x.shape[1],
+        slot_of.ctypes.data,
+        weight.ctypes.data,
+        slot_of.shape[1],
+        slot_of.shape[2],
+        totals.ctypes.data,
+        float(config.learning_rate),
+        float(beta1),
+        float(beta2),
+        float(config.adam_eps),
+    )
+    if code != 0:
+        raise ValueError(f"the fused training kernel refused its arguments (code {code})")
+
+
 class FusedAdamRun:
     """One training event of k classes in one call; the interface of ``_AdamRun``.
 
@@ -296,51 +431,26 @@ class FusedAdamRun:
         total: Sequence[int],
     ) -> None:
         """Run every step of the schedule (``slot_of``/``weight``: (k, steps, B))."""
-        lib = library()
-        if lib is None:
-            raise RuntimeError("the fused training kernel is unavailable (see the warning)")
-        cfg = self.config
-        k, size = self.flat.shape
-        dims = cfg.layer_dims
-        if tuple(buf_x.shape) != (k, cfg.buffer_size, dims[0]) or buf_y.shape[:1] != (k,):
-            raise ValueError("buffers do not match the classes")
-        if slot_of.shape != weight.shape or slot_of.dim() != 3 or slot_of.shape[0] != k:
-            raise ValueError("slot_of and weight must both be (k, steps, batch)")
-        if len(total) != k or self.steps.shape != (k,):
-            raise ValueError("total and steps need one entry per class")
-        for t in (self.m, self.v):
-            if t.shape != self.flat.shape:
-                raise ValueError("Adam's moments must have the parameters' shape")
-        if len(dims) - 1 > MAX_LAYERS:
+        if len(self.config.layer_dims) - 1 > MAX_LAYERS:
             from emdb_kg.perception.mlp import _AdamRun
 
-            run = _AdamRun(cfg, self.layout, self.flat, self.m, self.v, self.steps)
+            run = _AdamRun(self.config, self.layout, self.flat, self.m, self.v, self.steps)
             run.run(buf_x, buf_y, slot_of, weight, list(total))
             return
-        dims_arr = torch.tensor(dims, dtype=torch.int64)
-        total_arr = torch.tensor([int(t) for t in total], dtype=torch.int64)
-        beta1, beta2 = cfg.adam_betas
-        code = lib.emdb_train_event(
-            len(dims) - 1,
-            _ptr(dims_arr, torch.int64, "dims"),
-            k,
-            size,
-            _ptr(self.flat, torch.float32, "flat"),
-            _ptr(self.m, torch.float32, "m"),
-            _ptr(self.v, torch.float32, "v"),
-            _ptr(self.steps, torch.float32, "steps"),
-            _ptr(buf_x, torch.float32, "buf_x"),
-            _ptr(buf_y, torch.float32, "buf_y"),
-            buf_x.shape[1],
-            _ptr(slot_of, torch.int64, "slot_of"),
-            _ptr(weight, torch.float32, "weight"),
-            slot_of.shape[1],
-            slot_of.shape[2],
-            _ptr(total_arr, torch.int64, "total"),
-            float(cfg.learning_rate),
-            float(beta1),
-            float(beta2),
-            float(cfg.adam_eps),
+        if self.m.shape != self.flat.shape or self.v.shape != self.flat.shape:
+            raise ValueError("Adam's moments must have the parameters' shape")
+        if self.steps.shape != self.flat.shape[:1]:
+            raise ValueError("steps needs one entry per class")
+        views = self.layout.views
+        train_event(
+            self.config,
+            Stacks(
+                self.config.layer_dims, views(self.flat), views(self.m), views(self.v), self.steps
+            ),
+            np.arange(self.flat.shape[0], dtype=np.int64),
+            buf_x,
+            buf_y,
+            slot_of.numpy(),
+            weight.numpy(),
+            total,
         )
-        if code != 0:
-            raise ValueError(f"the fused training kernel refused its arguments (code {code})")

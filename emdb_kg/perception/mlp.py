@@ -352,6 +352,7 @@ class TorchMLP:
             config.layer_dims
         )
         self._forward: fused.FusedLogits | None = None
+        self._stacks: fused.Stacks | None = None  # the kernel's view of the storage
 
     def __len__(self) -> int:
         """The number of classes K."""
@@ -371,6 +372,7 @@ class TorchMLP:
         self._capacity = capacity
         self._views = None
         self._forward = None  # it reads the old tensors
+        self._stacks = None  # so do these
 
     def add_class(self, seed: int) -> int:
         """Add a class with Glorot-uniform weights and zero biases drawn from ``seed``."""
@@ -449,39 +451,57 @@ class TorchMLP:
         and step count change as they would alone. Classes with fewer samples
         take fewer steps; the batch shrinks as they finish.
         """
-        with _one_thread(), _flushing_denormals():
-            self._train(
-                [int(k) for k in classes],
+        picked = [int(k) for k in classes]
+        held = [int(n) for n in counts]
+        if (
+            fused.use_fused(self.config.kernel)
+            and len(self._layout.shapes) // 2 <= fused.MAX_LAYERS
+        ):
+            # in place on the stacks, one class after another (the kernel sets its own
+            # float mode and runs on this thread)
+            slot_of, weight, total = self._schedule(picked, ys, held)
+            if self._stacks is None:
+                views = self._layout.views
+                self._stacks = fused.Stacks(
+                    self.config.layer_dims,
+                    self._layers,
+                    views(self._adam_m),
+                    views(self._adam_v),
+                    self._adam_steps,
+                )
+            fused.train_event(
+                self.config,
+                self._stacks,
+                np.array(picked, dtype=np.int64),
                 torch.from_numpy(xs),
                 torch.from_numpy(ys),
-                [int(n) for n in counts],
+                slot_of,
+                weight,
+                total,
             )
+            return
+        with _one_thread(), _flushing_denormals():
+            self._train(picked, torch.from_numpy(xs), torch.from_numpy(ys), held)
 
-    def _train(
-        self, classes: list[int], xs: torch.Tensor, ys: torch.Tensor, held: list[int]
-    ) -> None:
+    def _schedule(
+        self, classes: list[int], labels_of: np.ndarray, held: list[int]
+    ) -> tuple[np.ndarray, np.ndarray, list[int]]:
+        """The schedule of one event: for each class and step, B slots into its FIFO and
+        their loss weights (k, steps, B), and each class's number of steps.
+
+        Padding past a FIFO's last sample keeps slot 0 and weight 0. Each class draws its
+        epochs' orders from its own generator, so its schedule is the same whatever
+        classes it trains with and in whichever order.
+        """
         cfg = self.config
         batch, epochs = cfg.batch_size, cfg.epochs
         n_batches = [math.ceil(n / batch) for n in held]
-        # longest first, so the classes still training at any step are a prefix
-        order = sorted(range(len(classes)), key=lambda j: (-n_batches[j], classes[j]))
-        classes = [classes[j] for j in order]
-        held = [held[j] for j in order]
-        n_batches = [n_batches[j] for j in order]
         total = [epochs * nb for nb in n_batches]
-        kk, steps = len(classes), total[0]
-        if steps == 0:
-            return
-        idx = torch.as_tensor(classes)
-        rows = torch.as_tensor(order)
-        buf_x = xs.index_select(0, rows)
-        buf_y = ys.index_select(0, rows)
-
-        # the schedule: for each class and step, B slots into its FIFO and their weights
-        # (padding past a FIFO's last sample keeps slot 0 and weight 0)
+        kk, steps = len(classes), max(total, default=0)
         slot_of = np.zeros((kk, steps, batch), dtype=np.int64)
         weight = np.zeros((kk, steps, batch), dtype=np.float32)
-        labels_of = buf_y.numpy()
+        if steps == 0:  # nothing to train: no generator draws either
+            return slot_of, weight, total
         for j, k in enumerate(classes):
             n, nb = held[j], n_batches[j]
             orders = epoch_orders(self._generators[k], epochs, n).numpy()
@@ -498,13 +518,33 @@ class TorchMLP:
             w = np.where(labels > 0.5, np.float32(w1), np.float32(w0))[orders] / sizes
             slot_of[j, : total[j]].reshape(epochs, nb * batch)[:, :n] = orders
             weight[j, : total[j]].reshape(epochs, nb * batch)[:, :n] = w
+        return slot_of, weight, total
 
-        flat = torch.cat([t.index_select(0, idx).reshape(kk, -1) for t in self._layers], dim=1)
+    def _train(
+        self, classes: list[int], xs: torch.Tensor, ys: torch.Tensor, held: list[int]
+    ) -> None:
+        """The event through torch (``_AdamRun``): the classes sorted longest first, so
+        that those still training at any step are a prefix, on gathered copies of their
+        parameters."""
+        batch = self.config.batch_size
+        n_batches = [math.ceil(n / batch) for n in held]
+        order = sorted(range(len(classes)), key=lambda j: (-n_batches[j], classes[j]))
+        classes = [classes[j] for j in order]
+        held = [held[j] for j in order]
+        if not classes or held[0] == 0:  # nothing to train
+            return
+        idx = torch.as_tensor(classes)
+        rows = torch.as_tensor(order)
+        buf_x = xs.index_select(0, rows)
+        buf_y = ys.index_select(0, rows)
+        slot_of, weight, total = self._schedule(classes, buf_y.numpy(), held)
+        flat = torch.cat(
+            [t.index_select(0, idx).reshape(len(classes), -1) for t in self._layers], dim=1
+        )
         m = self._adam_m.index_select(0, idx)
         v = self._adam_v.index_select(0, idx)
         step_count = self._adam_steps.index_select(0, idx)
-        run = fused.FusedAdamRun if fused.use_fused(self.config.kernel) else _AdamRun
-        run(self.config, self._layout, flat, m, v, step_count).run(
+        _AdamRun(self.config, self._layout, flat, m, v, step_count).run(
             buf_x, buf_y, torch.from_numpy(slot_of), torch.from_numpy(weight), total
         )
         params = self._layout.views(flat)
