@@ -259,9 +259,8 @@ class ClassifierBank:
             threads = torch.get_num_threads()  # one thread, as the logits were computed
             if threads != 1:
                 torch.set_num_threads(1)
-            try:
-                with torch.inference_mode():
-                    out = torch.sigmoid(torch.from_numpy(logits)).numpy()
+            try:  # (the logits need no autograd: they come from numpy)
+                out = torch.sigmoid(torch.from_numpy(logits)).numpy()
             finally:
                 if threads != 1:
                     torch.set_num_threads(threads)

@@ -241,11 +241,12 @@ class FusedLogits:
     """
 
     def __init__(self, dims: Sequence[int], layers: Sequence[torch.Tensor]) -> None:
-        self.dims = torch.tensor(list(dims), dtype=torch.int64)
+        self.dims = np.array(dims, dtype=np.int64)
         for t in layers:
             _ptr(t, torch.float32, "a layer")
         self._layers = layers  # kept alive: the addresses below point into them
-        self._addresses = torch.tensor([t.data_ptr() for t in layers], dtype=torch.int64)
+        self._addresses = np.array([t.data_ptr() for t in layers], dtype=np.int64)
+        self._lib = library()
 
     @staticmethod
     def fits(dims: Sequence[int]) -> bool:
@@ -255,7 +256,7 @@ class FusedLogits:
     def __call__(self, states: np.ndarray, count: int, indices: np.ndarray | None) -> np.ndarray:
         """The logits (n, B) of the first ``count`` classes (or of ``indices``) at ``states``
         (B, D) float32."""
-        lib = library()
+        lib = self._lib
         if lib is None:
             raise RuntimeError("the fused kernel is unavailable (see the warning)")
         x = np.ascontiguousarray(states, dtype=np.float32)
@@ -264,6 +265,21 @@ class FusedLogits:
         out = np.empty((n, x.shape[0]), dtype=np.float32)
         if n == 0 or x.shape[0] == 0:
             return out
+        # plain integer addresses: ctypes passes them as pointers at a fraction of the
+        # cost of pointer objects (this call is on the loop's path, once an iteration)
+        code = lib.emdb_logits(
+            len(self.dims) - 1,
+            self.dims.ctypes.data,
+            self._addresses.ctypes.data,
+            n,
+            None if picked is None else picked.ctypes.data,
+            x.shape[0],
+            x.ctypes.data,
+            out.ctypes.data,
+        )
+        if code != 0:
+            raise ValueError(f"the fused forward refused its arguments (code {code})")
+        return out
         code = lib.emdb_logits(
             len(self.dims) - 1,
             ctypes.c_void_p(self.dims.data_ptr()),
