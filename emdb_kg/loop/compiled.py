@@ -50,6 +50,8 @@ class MemoryView:
     goal_class: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     goal_drive: list[str | None] = field(default_factory=list)
     goal_effect: list[int | None] = field(default_factory=list)
+    effect_goals: list[tuple[int, int]] = field(default_factory=list)
+    """(position, dimension) of every environment-effect goal, in goal order."""
     goal_derived: list[int | None] = field(default_factory=list)
     goal_depth: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     goal_parents: list[list[tuple[int, float]]] = field(default_factory=list)
@@ -93,6 +95,7 @@ def compile_memory(ltm: LongTermMemory, policies: list[str]) -> MemoryView:
     view.goal_effect = [
         None if r["effectDimension"] is None else _int(r["effectDimension"]) for r in goal_rows
     ]
+    view.effect_goals = [(g, d) for g, d in enumerate(view.goal_effect) if d is not None]
     view.goal_derived = [
         None if r["derivedFrom"] is None else view.pnode_pos.get(_iri(r["derivedFrom"]))
         for r in goal_rows

@@ -160,8 +160,8 @@ class ExternalEffectance(InternalPolicy):
             return floors
         confidence = agent.bank.confidence()
         floor = self.config.floor
-        for g, dimension in enumerate(view.goal_effect):
-            if dimension is not None and not self.learned.get(view.goals[g]):
+        for g, _ in view.effect_goals:
+            if not self.learned.get(view.goals[g]):
                 conf = float(confidence[view.goal_class[g]])
                 floors[g] = floor + (1.0 - floor) * (1.0 - conf)
         return floors

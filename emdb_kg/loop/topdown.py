@@ -79,11 +79,22 @@ class InternalEffectance(InternalPolicy):
     name = "internal_effectance"
     config: TopDownConfig
 
+    def __init__(self, config: TopDownConfig) -> None:
+        super().__init__(config)
+        # the last answer and what it was computed from: the view and the confidence array
+        # (both replaced, never changed, when they change), and the threshold
+        self._last: tuple[MemoryView, np.ndarray, float, int | None] | None = None
+
     def _candidate(self, agent: Agent, threshold: float) -> int | None:
-        cfg = self.config
-        return topdown_candidate(
-            agent.view, agent.bank.confidence(), cfg.max_chain_depth, threshold=threshold
+        view, confidence = agent.view, agent.bank.confidence()
+        last = self._last
+        if last is not None and last[0] is view and last[1] is confidence and last[2] == threshold:
+            return last[3]
+        found = topdown_candidate(
+            view, confidence, self.config.max_chain_depth, threshold=threshold
         )
+        self._last = (view, confidence, threshold, found)
+        return found
 
     def has_work(self, agent: Agent) -> bool:
         """Some eligible P-Node is confident enough."""
