@@ -18,13 +18,16 @@ It then prints, for the non-training time, the milliseconds per iteration over
 the first and the last 100 trials of the classify phase, and their ratio: a
 loop whose per-iteration overhead grows with its history shows a ratio above 1.
 Run: ``python bench/loop_bench.py`` (``--trials 300`` for a quick look;
-``--methods combined``).
+``--methods combined``; ``--repeats 3`` takes every figure's median over three
+identical runs, since a window of 100 trials is a few tenths of a second of
+non-training time and one run's clock moves it by a tenth).
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import statistics
 import time
 from collections.abc import Callable
 from typing import Any
@@ -184,22 +187,55 @@ def profile_run(method: str, trials: int, seed: int) -> dict[str, Any]:
     }
 
 
+def _median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One run's figures with every timing replaced by its median over ``runs`` (runs of
+    the same method and seed, so the same trials and the same work; only the clock
+    differs)."""
+    if len(runs) == 1:
+        return runs[0]
+    if len({r["iterations"] for r in runs}) != 1:
+        raise RuntimeError("repeated runs of one seed did different work")
+
+    def median(values: list[float]) -> float:
+        return float(statistics.median(values))
+
+    out = dict(runs[0])
+    out["seconds"] = median([r["seconds"] for r in runs])
+    out["split"] = {c: median([r["split"][c] for r in runs]) for c in runs[0]["split"]}
+    for window in ("first", "last"):
+        out[window] = {c: median([r[window][c] for r in runs]) for c in runs[0][window]}
+    for key in ("paper_end", "end"):
+        if runs[0][key] is not None:
+            out[key] = median([r[key] for r in runs])
+    return out
+
+
 def main() -> None:
     """Print the split and the flatness table."""
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--trials", type=int, default=750)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--methods", default=",".join(METHODS))
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="run each method this many times (the same seed: the same work) and take each "
+        "figure's median over them, which steadies the 100-trial windows",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     with open("/proc/cpuinfo", encoding="utf-8") as info:
         cpu = next((ln.split(":", 1)[1].strip() for ln in info if "model name" in ln), "unknown")
-    print(f"cpu: {cpu}; {args.trials} trials, seed {args.seed}, one torch thread\n")
+    print(
+        f"cpu: {cpu}; {args.trials} trials, seed {args.seed}, one torch thread, "
+        f"median of {args.repeats} run(s)\n"
+    )
     columns = (*CATEGORIES, "remainder")
     print(f"{'method':<10} {'ms/it':>7} " + " ".join(f"{c:>12}" for c in columns))
     results = {}
     for method in args.methods.split(","):
-        r = profile_run(method, args.trials, args.seed)
+        r = _median_run([profile_run(method, args.trials, args.seed) for _ in range(args.repeats)])
         results[method] = r
         per = 1000 * r["seconds"] / r["iterations"]
         shares = " ".join(
