@@ -53,6 +53,44 @@ def _trained_bank(
 
 
 @MODELS
+@settings(max_examples=8, deadline=None)
+@given(
+    seed=SEEDS,
+    n_classes=st.integers(1, 12),
+    masks=st.lists(st.integers(0, 2**12 - 1), min_size=1, max_size=4),
+)
+def test_activations_of_the_needed_classes_are_those_of_all(
+    model: str, seed: int, n_classes: int, masks: list[int]
+) -> None:
+    """``activations(x, needed)`` gives the full forward's bits on the needed classes and 0
+    elsewhere: at a new state, at a remembered one, after training and after a new class
+    (the logit cache then evaluates only what is missing or stale)."""
+    bank = _trained_bank(seed, n_classes=n_classes, rounds=1, model=model)
+    rng = np.random.default_rng(seed)
+    x = rng.random(bank.config.input_dim, dtype=np.float32)
+
+    def check() -> None:
+        k = len(bank)
+        full = ClassifierBank(bank.config, seed=seed)
+        full.load_state_dict(bank.state_dict())  # no cache: a fresh full forward
+        expected = full.activations(x)
+        for bits in masks:
+            needed = np.array([(bits >> j) & 1 == 1 for j in range(k)], dtype=bool)
+            got = bank.activations(x, needed)
+            assert got.shape == (k,)
+            assert np.array_equal(got[needed], expected[needed])
+            assert not got[~needed].any()
+        assert np.array_equal(bank.activations(x), expected)
+
+    check()
+    _random_samples(bank, 0, rng, 30)
+    bank.train_pending()
+    check()
+    _random_samples(bank, bank.add_class(), rng, 20)
+    check()
+
+
+@MODELS
 @settings(max_examples=5)
 @given(seed=SEEDS, batch=st.integers(1, 40))
 def test_bank_outputs_equal_each_class_alone(model: str, seed: int, batch: int) -> None:

@@ -140,7 +140,7 @@ class Agent:
         self._goals = np.zeros(0)
         self._cnodes = np.zeros(0)
         self._perceived = 0  # counts the states perceived, so each has its own key
-        self._classes_key: tuple[int, int] | None = None
+        self._classes_key: tuple[int, int, bytes | None] | None = None
         # the last goal walk: its view, its inputs (drives' activations, floors), its result
         self._goals_view: MemoryView | None = None
         self._goals_key: tuple[tuple[tuple[str, float], ...], dict[int, float]] | None = None
@@ -271,14 +271,36 @@ class Agent:
 
     # ------------------------------------------------------------ activations
 
-    def class_activations(self) -> np.ndarray:
-        """Every class's activation in the current state: one batched forward, and none
-        while neither the state nor any class changed since the last one."""
-        key = (self._perceived, self.bank.revision)
+    def class_activations(self, needed: np.ndarray | None = None) -> np.ndarray:
+        """Every class's activation in the current state (with a (K,) mask ``needed``,
+        those classes', the others read 0): one batched forward, and none while neither
+        the state, nor any class, nor the mask changed since the last one."""
+        mask = None if needed is None else needed.tobytes()
+        key = (self._perceived, self.bank.revision, mask)
         if key != self._classes_key:
-            self._classes = self.bank.activations(self.state) if len(self.bank) else np.zeros(0)
+            if len(self.bank):
+                self._classes = self.bank.activations(self.state, needed)
+            else:
+                self._classes = np.zeros(0)
             self._classes_key = key
         return self._classes
+
+    def _needed_classes(self, goals: np.ndarray) -> np.ndarray:
+        """(K,) bool: the classes an iteration reads, given the goals' activations.
+
+        A goal's activation decides which classes matter: the class of every goal above
+        the threshold (its reward and its own class read it), and the P-Node class of
+        every C-Node whose goal is active at all (a C-Node's activation is the product
+        of the two, so an inactive goal's reads none; points and antipoints go only to
+        C-Nodes of goals above the threshold). Evaluating only these halves the forward
+        of a long run (about 15 of 28 classes).
+        """
+        view = self.view
+        needed = np.zeros(len(self.bank), dtype=bool)
+        if view.cnodes:
+            needed[view.pnode_class[view.cnode_pnode[goals[view.cnode_goal] > 0.0]]] = True
+        needed[view.goal_class[goals > self.config.activation_threshold]] = True
+        return needed
 
     def _perceive(self, perception: np.ndarray) -> None:
         self.state = perception
@@ -319,8 +341,8 @@ class Agent:
     def policy_activations(self) -> dict[str, float]:
         """The activation of every available policy in the current state."""
         self.refresh_view()
-        classes = self.class_activations()
         goals = self.goal_activations()
+        classes = self.class_activations(self._needed_classes(goals))
         cnodes = self._cnode_activations(classes, goals)
         self._goals, self._cnodes = goals, cnodes  # the iteration's "before" activations
         domain = np.zeros(len(self.domain))
@@ -393,7 +415,9 @@ class Agent:
             outcome = self.world.step(index)
             self._perceive(outcome.perception)
             step.after = self.state
-            step.classes_after = self.class_activations()
+            # the classes of the goals before the step: what learning reads, and what the
+            # next iteration reads at this state unless a goal's activation moved
+            step.classes_after = self.class_activations(self._needed_classes(step.goals_before))
             learn(self, step, outcome)
             terminal = outcome.terminal
             self._truncated = outcome.truncated

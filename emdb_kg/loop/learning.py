@@ -36,7 +36,13 @@ __all__ = ["Step", "learn"]
 
 @dataclass
 class Step:
-    """What one iteration saw, shared between its stages."""
+    """What one iteration saw, shared between its stages.
+
+    ``classes_before`` and ``classes_after`` hold the activations of the classes the
+    learning rules read (see ``Agent._needed_classes``: those of the active goals and
+    their C-Nodes), the others 0; a plug-in that needs every class asks
+    ``agent.class_activations()``.
+    """
 
     before: np.ndarray
     classes_before: np.ndarray

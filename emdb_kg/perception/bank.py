@@ -131,7 +131,8 @@ class ClassifierBank:
         self._use_net = np.zeros(0, dtype=bool)
         self._fallback = np.zeros(0, dtype=np.float32)
         self._rules_needed = False  # some class does not use its network
-        self._logit_cache: list[tuple[bytes, int, np.ndarray]] = []
+        # (state bytes, weights version, logits (K,), which are known: None for all)
+        self._logit_cache: list[tuple[bytes, int, np.ndarray, np.ndarray | None]] = []
         self._state_shape = (self.config.input_dim,)
         # the thresholds as logits: p < t  <=>  z < log(t / (1 - t))
         self._z_point = logit_of(self.config.point_threshold)
@@ -235,7 +236,7 @@ class ClassifierBank:
             )
         return t.numpy(), single
 
-    def activations(self, x: Any) -> np.ndarray:
+    def activations(self, x: Any, needed: np.ndarray | None = None) -> np.ndarray:
         """Every class's activation for state(s) ``x``, with one batched forward.
 
         ``x`` of shape (D,) gives (K,); ``x`` of shape (B, D) gives (K, B);
@@ -243,37 +244,55 @@ class ClassifierBank:
         without points, ``only_points_activation`` for a class without
         antipoints, else the network's output with values below
         ``activation_floor`` read as 0.
+
+        ``needed`` ((K,) bool, one state only): evaluate only those classes and read
+        the others as 0, for a caller that reads no other (the loop reads only the
+        classes of its active goals). A class's value is the same bits either way.
         """
         states, single = self._as_states(x)
         k = self._k
         if k == 0:
             return np.zeros((0,) if single else (0, states.shape[0]), dtype=np.float32)
-        key = states.tobytes() if single else b""
-        cached = self._cached_logits(key, states) if single else None
-        if cached is not None:
-            # the same state as one of the last two (a policy that changed nothing, or
-            # the state again after learning: only the classes trained since are evaluated)
-            out = torch.sigmoid(torch.from_numpy(cached)).numpy()
+        if needed is not None and (not single or needed.shape != (k,)):
+            raise ValueError(f"needed must be a ({k},) mask, for one state")
+        known: np.ndarray | None = None  # None: every logit is this state's
+        if single:
+            key = states.tobytes()
+            cached = self._cached_logits(key, states, needed)
+            if cached is not None:
+                # the same state as one of the last two (a policy that changed nothing, or
+                # the state again after learning: only what is missing is evaluated)
+                logits, known = cached
+            else:
+                if needed is None:
+                    logits = self._model.logits(states)[:, 0]
+                else:
+                    known = needed.copy()
+                    logits = np.zeros(k, dtype=np.float32)
+                    picked = np.flatnonzero(known)
+                    if picked.size:
+                        logits[picked] = self._model.logits(states, picked)[:, 0]
+                # the logits of the last two states, for add_sample's prediction and a
+                # repeated state (arrays of the cache are replaced, never written to)
+                self._logit_cache = [(key, self._version, logits, known), *self._logit_cache[:1]]
         else:
             logits = self._model.logits(states)
-            threads = torch.get_num_threads()  # one thread, as the logits were computed
+        threads = torch.get_num_threads()  # one thread, as the logits were computed
+        if threads != 1:
+            torch.set_num_threads(1)
+        try:  # (the logits need no autograd: they come from numpy; each element's sigmoid
+            # depends only on its value and its position, so the array keeps every class,
+            # the ones not evaluated holding some finite value, read as 0 below)
+            out = torch.sigmoid(torch.from_numpy(logits)).numpy()
+        finally:
             if threads != 1:
-                torch.set_num_threads(1)
-            try:  # (the logits need no autograd: they come from numpy)
-                out = torch.sigmoid(torch.from_numpy(logits)).numpy()
-            finally:
-                if threads != 1:
-                    torch.set_num_threads(threads)
-            if single:
-                out = out[:, 0]
-                # the logits of the last two states, for add_sample's prediction and
-                # a repeated state (logits is this call's own array, never written to)
-                entry = (key, self._version, logits[:, 0])
-                self._logit_cache = [entry, *self._logit_cache[:1]]
+                torch.set_num_threads(threads)
         out[out < self.config.activation_floor] = 0.0
         if self._rules_needed:
             hidden = ~self._use_net[:k]
             out[hidden] = self._fallback[:k][hidden] if single else self._fallback[:k][hidden, None]
+        if needed is not None:
+            out[~needed] = 0.0
         return out
 
     def activation(self, k: int, x: Any) -> float:
@@ -291,26 +310,39 @@ class ClassifierBank:
             return 0.0
         return float(torch.sigmoid(torch.tensor(z, dtype=_DTYPE)))
 
-    def _cached_logits(self, key: bytes, states: np.ndarray) -> np.ndarray | None:
-        """Every class's logit at the state with bytes ``key`` (``states``, (1, D)), if it is
-        one of the last two states evaluated: the saved logits, with those of the classes
-        trained or added since evaluated again (a class's logit is the same bits alone as
-        among others, so the result is that of a full forward)."""
-        for i, (cached_key, version, logits) in enumerate(self._logit_cache):
+    def _cached_logits(
+        self, key: bytes, states: np.ndarray, needed: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray | None] | None:
+        """The logits (K,) at the state with bytes ``key`` (``states``, (1, D)) and which of
+        them are known (None: all), if it is one of the last two states evaluated.
+
+        The saved logits, less those of classes trained since, with what ``needed`` asks
+        for (None: every class) and is not known evaluated now; a class's logit is the
+        same bits alone as among others, so the result is that of a full forward.
+        """
+        for i, (cached_key, version, logits, known) in enumerate(self._logit_cache):
             if cached_key != key:
                 continue
             n, k = logits.shape[0], self._k
-            if version == self._version and n == k:
-                return logits
-            redo = np.concatenate(
-                [np.flatnonzero(self._trained_at[:n] > version), np.arange(n, k)]
-            ).astype(np.int64)
-            fresh = np.empty(k, dtype=np.float32)
+            current = version == self._version and n == k
+            if current and (
+                known is None or (known.all() if needed is None else known[needed].all())
+            ):
+                return logits, known
+            have = np.zeros(k, dtype=bool)
+            have[:n] = True if known is None else known
+            if version != self._version:
+                have[:n] &= self._trained_at[:n] <= version
+            missing = ~have if needed is None else needed & ~have
+            redo = np.flatnonzero(missing)
+            fresh = np.zeros(k, dtype=np.float32)
             fresh[:n] = logits
             if redo.size:
                 fresh[redo] = self._model.logits(states, redo)[:, 0]
-            self._logit_cache[i] = (key, self._version, fresh)
-            return fresh
+                have[redo] = True
+            state = None if have.all() else have
+            self._logit_cache[i] = (key, self._version, fresh, state)
+            return fresh, state
         return None
 
     def _logit_one(self, k: int, states: np.ndarray) -> float:
@@ -318,15 +350,18 @@ class ClassifierBank:
         :meth:`_as_states` gives it), as a logit (before the sigmoid).
 
         Served from the logits of the last two states :meth:`activations` saw
-        (the loop adds samples of the state it has just evaluated; classes
-        trained since are evaluated again), else one single-class forward; a
-        model gives the same bits either way (:mod:`emdb_kg.perception.model`),
-        so whether the cache hit never changes a decision.
+        (the loop adds samples of the state it has just evaluated; a class trained
+        since, or not evaluated there, is evaluated now), else one single-class
+        forward; a model gives the same bits either way
+        (:mod:`emdb_kg.perception.model`), so whether the cache hit never changes
+        a decision.
         """
         if self._logit_cache:
-            cached = self._cached_logits(states.tobytes(), states)
+            one = np.zeros(self._k, dtype=bool)
+            one[k] = True
+            cached = self._cached_logits(states.tobytes(), states, one)
             if cached is not None:
-                return float(cached[k])
+                return float(cached[0][k])
         return float(self._model.logits(states, np.array([k], dtype=np.int64))[0, 0])
 
     def raw_predict(self, x: Any, indices: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
