@@ -286,7 +286,7 @@ class _StubAgent:
         self.view = compile_memory(ltm, ["pick_fruit"])
 
     def refresh_view(self) -> None:
-        if self.view.version != self.ltm.version:
+        if self.view.version != self.ltm.structure_version:
             self.view = compile_memory(self.ltm, ["pick_fruit"])
 
 

@@ -101,13 +101,30 @@ def test_containment_is_updated_in_place(backend: str) -> None:
     assert ltm.query("containments").rows == []
 
 
-def test_version_counts_structural_changes() -> None:
-    """Each structural write bumps version, so a compiled view knows to rebuild."""
+def test_version_counts_writes_and_structure_version_the_structural_ones() -> None:
+    """Every write bumps version; only those that add or link nodes bump structure_version,
+    and a view compiled after annotations alone equals the one compiled before them."""
+    from emdb_kg.loop.compiled import compile_memory
+
     ltm = LongTermMemory()
-    before = ltm.version
-    goal = ltm.add_goal("G1", label="g", origin="mission")
+    before, structure = ltm.version, ltm.structure_version
+    goal = ltm.add_goal("G1", label="g", origin="mission", class_index=0)
+    pnode = ltm.add_pnode("P1", class_index=1)
+    assert (ltm.version, ltm.structure_version) == (before + 2, structure + 2)
+    view = compile_memory(ltm, [])
     ltm.set_confidence(goal, 0.5)
-    assert ltm.version == before + 2
+    ltm.mark_learned(pnode, iteration=3, confidence=0.9)
+    ltm.set_containment(subset=pnode, superset=goal, score=0.7, support=12)
+    ltm.add_discarded_link(goal, goal, reason="would-loop", score=0.0)
+    ltm.remove_containment(subset=pnode, superset=goal)
+    assert (ltm.version, ltm.structure_version) == (before + 7, structure + 2)
+    again = compile_memory(ltm, [])
+    assert again.version == view.version
+    assert (again.goals, again.pnodes, again.order) == (view.goals, view.pnodes, view.order)
+    assert list(again.goal_class) == list(view.goal_class)
+    other = ltm.add_goal("G2", label="h", origin="mission", class_index=2)
+    ltm.add_subgoal_link(other, goal, origin="bottom-up", attenuation=0.7)
+    assert ltm.structure_version == structure + 4
 
 
 def test_duplicate_node_and_self_link_are_refused() -> None:

@@ -193,7 +193,7 @@ class Agent:
 
     def refresh_view(self) -> None:
         """Rebuild the compiled view if the memory's structure changed since."""
-        if self.view.version != self.ltm.version:
+        if self.view.version != self.ltm.structure_version:
             self.view = compile_memory(self.ltm, self.domain)
 
     def _name(self, kind: str) -> str:

@@ -5,7 +5,8 @@ C-Nodes exist and how they link; but the cognitive loop runs thousands of
 iterations and must not query SPARQL in each. :func:`compile_memory` reads
 the structure once through named queries (``goal_structure``, ``goal_tree``,
 ``pnodes``, ``cnodes``) into index maps and numpy arrays; the loop rebuilds it
-only when the memory's ``version`` says the graph changed.
+only when the memory's ``structure_version`` says the structure changed (a
+confidence, a learned mark or a containment estimate written does not).
 """
 
 from __future__ import annotations
@@ -78,7 +79,7 @@ def compile_memory(ltm: LongTermMemory, policies: list[str]) -> MemoryView:
     ``policies`` gives the order of the domain policies (their positions are
     the values of ``cnode_policy``).
     """
-    view = MemoryView(version=ltm.version)
+    view = MemoryView(version=ltm.structure_version)
     goal_rows = ltm.query("goal_structure").dicts()
     view.goals = [_iri(row["goal"]) for row in goal_rows]
     view.goal_pos = {g: i for i, g in enumerate(view.goals)}

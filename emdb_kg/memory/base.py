@@ -77,7 +77,8 @@ class guard:  # noqa: N801 (used as a function: ``with guard(remote, what):``)
 
 
 class MemoryBase:
-    """A memory's graph, its run id and its ``version`` (see :class:`LongTermMemory`)."""
+    """A memory's graph, its run id, its ``version`` and its ``structure_version`` (see
+    :class:`LongTermMemory`)."""
 
     def __init__(
         self,
@@ -105,6 +106,7 @@ class MemoryBase:
         self.run_id = run_id
         self.ns = memory_namespace(run_id)
         self.version = 0
+        self.structure_version = 0
         self._prepared: dict[str, Query] = {}  # parsed once for rdflib's own engine
         self._graph = opener(
             StoreOptions(URIRef(str(self.ns)), path=path, endpoint=endpoint, preloaded=preloaded)
@@ -184,8 +186,15 @@ class MemoryBase:
 
     # ------------------------------------------------------------ writing
 
-    def _write(self, add: Iterable[Statement] = (), remove: Iterable[Pattern] = ()) -> None:
-        """Apply one structural change and bump ``version``."""
+    def _write(
+        self,
+        add: Iterable[Statement] = (),
+        remove: Iterable[Pattern] = (),
+        *,
+        structural: bool = True,
+    ) -> None:
+        """Apply one change and bump ``version`` (and, unless it only annotates existing
+        nodes, ``structure_version``)."""
         with guard(self._remote, "cannot write to the store"):
             for pattern in remove:
                 self._remove(pattern)
@@ -195,6 +204,8 @@ class MemoryBase:
             if not self._batches or len(self._queued) >= FLUSH_AT:
                 self._flush()
         self.version += 1
+        if structural:
+            self.structure_version += 1
 
     def _flush(self) -> None:
         """Send the queued triples to the store (one extend, or one update), and commit."""
@@ -276,3 +287,4 @@ class MemoryBase:
             self._graph.addN((s, p, normal(o), self._graph) for s, p, o in triples)
             self._commit()
         self.version += 1
+        self.structure_version += 1

@@ -113,6 +113,7 @@ class FileMethods(MemoryBase):
                 memory._graph.addN((s, p, o, memory._graph) for s, p, o in triples)
                 memory._commit()
         memory.version += 1
+        memory.structure_version += 1
         return memory
 
 

@@ -25,8 +25,10 @@ class LongTermMemory(NodeWriters, QueryMethods, FileMethods):
             graph the memory lives in.
 
     Every node gets an IRI (no blank nodes, which remote stores refuse).
-    ``version`` counts structural changes, so a compiled view of the graph
-    knows when to rebuild.
+    ``version`` counts every write; ``structure_version`` only those that may
+    change which nodes exist and how they link (not a confidence, a learned
+    mark, a containment estimate or a discarded pair, which annotate), so a
+    compiled view of the structure knows when to rebuild.
 
     The parts: :class:`~emdb_kg.memory.base.MemoryBase` opens the store and
     applies versioned writes; :class:`~emdb_kg.memory.nodes.NodeWriters` adds

@@ -269,7 +269,7 @@ class NodeWriters(MemoryBase):
         ]
         if evidence is not None:
             triples.append((node, EMDB.evidence, evidence))
-        self._write(triples)
+        self._write(triples, structural=False)  # a record of a link that is not
         return node
 
     def set_confidence(self, node: URIRef, value: float) -> None:
@@ -277,6 +277,7 @@ class NodeWriters(MemoryBase):
         self._write(
             add=[(node, EMDB.confidence, float(value))],
             remove=[(node, EMDB.confidence, None)],
+            structural=False,
         )
 
     def mark_learned(self, node: URIRef, *, iteration: int, confidence: float) -> None:
@@ -289,6 +290,7 @@ class NodeWriters(MemoryBase):
                 (node, EMDB.confidence, float(confidence)),
             ],
             remove=[(node, EMDB.confidence, None)],
+            structural=False,
         )
 
     def containment_iri(self, subset: URIRef, superset: URIRef) -> URIRef:
@@ -309,6 +311,7 @@ class NodeWriters(MemoryBase):
                 (node, EMDB.support, int(support)),
             ],
             remove=[(node, EMDB.score, None), (node, EMDB.support, None)],
+            structural=False,
         )
         return node
 
@@ -316,4 +319,4 @@ class NodeWriters(MemoryBase):
         """Forget the estimate that ``subset`` lies inside ``superset``, if there is one."""
         node = self.containment_iri(subset, superset)
         if self.exists(node):
-            self._write(remove=[(node, None, None)])
+            self._write(remove=[(node, None, None)], structural=False)

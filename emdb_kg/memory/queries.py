@@ -190,6 +190,7 @@ class QueryMethods(MemoryBase):
         self._run(name_or_text, bindings, update=True)
         self._commit()
         self.version += 1
+        self.structure_version += 1  # an update may change anything
 
     def validate(self) -> ValidationReport:
         """Check the graph against ``ontology/shapes.ttl`` (SHACL, with the ontology's classes)."""
