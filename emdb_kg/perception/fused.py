@@ -247,6 +247,7 @@ class FusedLogits:
         self._layers = layers  # kept alive: the addresses below point into them
         self._addresses = np.array([t.data_ptr() for t in layers], dtype=np.int64)
         self._lib = library()
+        self._fixed = (self.dims.ctypes.data, self._addresses.ctypes.data)  # kept by self
 
     @staticmethod
     def fits(dims: Sequence[int]) -> bool:
@@ -269,8 +270,7 @@ class FusedLogits:
         # cost of pointer objects (this call is on the loop's path, once an iteration)
         code = lib.emdb_logits(
             len(self.dims) - 1,
-            self.dims.ctypes.data,
-            self._addresses.ctypes.data,
+            *self._fixed,
             n,
             None if picked is None else picked.ctypes.data,
             x.shape[0],
