@@ -62,10 +62,17 @@ def topdown_eligible(view: MemoryView, max_chain_depth: int | None) -> np.ndarra
 
 
 def topdown_candidate(
-    view: MemoryView, confidence: np.ndarray, max_chain_depth: int | None, *, threshold: float
+    view: MemoryView,
+    confidence: np.ndarray,
+    max_chain_depth: int | None,
+    *,
+    threshold: float,
+    eligible: np.ndarray | None = None,
 ) -> int | None:
-    """The position of the most confident eligible P-Node above ``threshold``, if any."""
-    eligible = topdown_eligible(view, max_chain_depth)
+    """The position of the most confident eligible P-Node above ``threshold``, if any
+    (``eligible``: :func:`topdown_eligible` of the view, if the caller has it)."""
+    if eligible is None:
+        eligible = topdown_eligible(view, max_chain_depth)
     if not eligible.any():
         return None
     scores = np.where(eligible, confidence[view.pnode_class], -1.0)
@@ -84,14 +91,21 @@ class InternalEffectance(InternalPolicy):
         # the last answer and what it was computed from: the view and the confidence array
         # (both replaced, never changed, when they change), and the threshold
         self._last: tuple[MemoryView, np.ndarray, float, int | None] | None = None
+        self._eligible: tuple[MemoryView, np.ndarray] | None = None  # of one view
 
     def _candidate(self, agent: Agent, threshold: float) -> int | None:
         view, confidence = agent.view, agent.bank.confidence()
         last = self._last
         if last is not None and last[0] is view and last[1] is confidence and last[2] == threshold:
             return last[3]
+        if self._eligible is None or self._eligible[0] is not view:
+            self._eligible = (view, topdown_eligible(view, self.config.max_chain_depth))
         found = topdown_candidate(
-            view, confidence, self.config.max_chain_depth, threshold=threshold
+            view,
+            confidence,
+            self.config.max_chain_depth,
+            threshold=threshold,
+            eligible=self._eligible[1],
         )
         self._last = (view, confidence, threshold, found)
         return found
