@@ -40,11 +40,12 @@ from emdb_kg.loop import prospection
 from emdb_kg.loop.agent import Agent
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.perception import bank as bank_module
+from emdb_kg.perception.mlp import TorchMLP
 from emdb_kg.runs.worlds import make_world
 from sim.world import FruitShopWorld
 
 CATEGORIES = ("training", "containment", "prospection", "graph", "forward", "world")
-WORK = ("samples added", "classes trained")
+WORK = ("samples added", "classes trained", "classes evaluated")
 """What an iteration does besides its fixed work, counted per window."""
 
 
@@ -97,14 +98,17 @@ def _instrument(timers: Timers) -> list[tuple[Any, str, Any]]:
         patched.append((owner, name, original))
         setattr(owner, name, timers.wrap(category, original))
 
-    counted: tuple[tuple[str, str, Callable[[Any], int]], ...] = (
-        ("add_sample", "samples added", lambda _marked: 1),
-        ("train_pending", "classes trained", len),  # it returns the classes it trained
+    bank, model = bank_module.ClassifierBank, TorchMLP
+    counted: tuple[tuple[Any, str, str, Callable[[Any], int]], ...] = (
+        (bank, "add_sample", "samples added", lambda _marked: 1),
+        (bank, "train_pending", "classes trained", len),  # it returns the classes it trained
+        # the logits (n, states) of the loop's forwards at one state (not containment's)
+        (model, "logits", "classes evaluated", lambda z: z.shape[0] if z.shape[1] == 1 else 0),
     )
-    for name, what, amount in counted:
-        original = getattr(bank_module.ClassifierBank, name)
-        patched.append((bank_module.ClassifierBank, name, original))
-        setattr(bank_module.ClassifierBank, name, timers.counting(what, original, amount))
+    for owner, name, what, amount in counted:
+        original = getattr(owner, name)
+        patched.append((owner, name, original))
+        setattr(owner, name, timers.counting(what, original, amount))
     patch(bank_module.ClassifierBank, "train_pending", "training")
     patch(bank_module.ClassifierBank, "activations", "forward")
     patch(prospection, "containment_scores", "containment")
