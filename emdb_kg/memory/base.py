@@ -203,6 +203,11 @@ class MemoryBase:
                 self._queued.append(triple)
             if not self._batches or len(self._queued) >= FLUSH_AT:
                 self._flush()
+        self._changed(structural=structural)
+
+    def _changed(self, *, structural: bool = True) -> None:
+        """Count one write in ``version`` and, if it may change which nodes exist or how
+        they link, in ``structure_version``."""
         self.version += 1
         if structural:
             self.structure_version += 1
@@ -286,5 +291,4 @@ class MemoryBase:
             self._graph.remove((None, None, None))
             self._graph.addN((s, p, normal(o), self._graph) for s, p, o in triples)
             self._commit()
-        self.version += 1
-        self.structure_version += 1
+        self._changed()

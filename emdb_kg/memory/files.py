@@ -112,8 +112,7 @@ class FileMethods(MemoryBase):
             with guard(memory._remote, "cannot write to the store"):
                 memory._graph.addN((s, p, o, memory._graph) for s, p, o in triples)
                 memory._commit()
-        memory.version += 1
-        memory.structure_version += 1
+        memory._changed()
         return memory
 
 

@@ -189,8 +189,7 @@ class QueryMethods(MemoryBase):
         """Run a SPARQL Update (a name, a ``.rq`` path or text) with values bound, not spliced."""
         self._run(name_or_text, bindings, update=True)
         self._commit()
-        self.version += 1
-        self.structure_version += 1  # an update may change anything
+        self._changed()  # an update may change anything
 
     def validate(self) -> ValidationReport:
         """Check the graph against ``ontology/shapes.ttl`` (SHACL, with the ontology's classes)."""
