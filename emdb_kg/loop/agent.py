@@ -141,6 +141,7 @@ class Agent:
         self._cnodes = np.zeros(0)
         self._perceived = 0  # counts the states perceived, so each has its own key
         self._classes_key: tuple[int, int, bytes | None] | None = None
+        self._needed = np.zeros(0, dtype=bool)  # the classes the iteration reads
         # the last goal walk: its view, its inputs (drives' activations, floors), its result
         self._goals_view: MemoryView | None = None
         self._goals_key: tuple[tuple[tuple[str, float], ...], dict[int, float]] | None = None
@@ -342,7 +343,8 @@ class Agent:
         """The activation of every available policy in the current state."""
         self.refresh_view()
         goals = self.goal_activations()
-        classes = self.class_activations(self._needed_classes(goals))
+        self._needed = self._needed_classes(goals)
+        classes = self.class_activations(self._needed)
         cnodes = self._cnode_activations(classes, goals)
         self._goals, self._cnodes = goals, cnodes  # the iteration's "before" activations
         domain = np.zeros(len(self.domain))
@@ -415,9 +417,13 @@ class Agent:
             outcome = self.world.step(index)
             self._perceive(outcome.perception)
             step.after = self.state
-            # the classes of the goals before the step: what learning reads, and what the
-            # next iteration reads at this state unless a goal's activation moved
-            step.classes_after = self.class_activations(self._needed_classes(step.goals_before))
+            # the classes of the goals before the step (the mask they gave): what learning
+            # reads, and what the next iteration reads here unless a goal's activation
+            # moved; a class an internal policy added since is read by neither
+            needed = self._needed
+            if len(needed) < len(self.bank):
+                needed = np.pad(needed, (0, len(self.bank) - len(needed)))
+            step.classes_after = self.class_activations(needed)
             learn(self, step, outcome)
             terminal = outcome.terminal
             self._truncated = outcome.truncated
