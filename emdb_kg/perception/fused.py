@@ -81,6 +81,7 @@ __all__ = [
     "available",
     "library",
     "train_event",
+    "trains",
     "use_fused",
 ]
 
@@ -318,6 +319,12 @@ def _layered(tensors: Sequence[torch.Tensor], dims: Sequence[int], name: str) ->
     return out
 
 
+def trains(dims: Sequence[int]) -> bool:
+    """Whether the kernel can train a network of these widths (deeper ones train with the
+    reference)."""
+    return len(dims) - 1 <= MAX_LAYERS
+
+
 class Stacks:
     """Where the classes' parameters, Adam moments and step counts live, for the kernel.
 
@@ -335,7 +342,7 @@ class Stacks:
         v: Sequence[torch.Tensor],
         steps: torch.Tensor,
     ) -> None:
-        if len(dims) - 1 > MAX_LAYERS:
+        if not trains(dims):
             raise ValueError(f"the fused kernel takes at most {MAX_LAYERS} layers")
         groups = ((params, "params"), (m, "m"), (v, "v"))
         self.dims = np.array(dims, dtype=np.int64)
@@ -447,7 +454,7 @@ class FusedAdamRun:
         total: Sequence[int],
     ) -> None:
         """Run every step of the schedule (``slot_of``/``weight``: (k, steps, B))."""
-        if len(self.config.layer_dims) - 1 > MAX_LAYERS:
+        if not trains(self.config.layer_dims):
             from emdb_kg.perception.mlp import _AdamRun
 
             run = _AdamRun(self.config, self.layout, self.flat, self.m, self.v, self.steps)

@@ -352,6 +352,7 @@ class TorchMLP:
             config.layer_dims
         )
         self._forward: fused.FusedLogits | None = None
+        self._fused_training = fused.use_fused(config.kernel) and fused.trains(config.layer_dims)
         self._stacks: fused.Stacks | None = None  # the kernel's view of the storage
 
     def __len__(self) -> int:
@@ -453,25 +454,13 @@ class TorchMLP:
         """
         picked = [int(k) for k in classes]
         held = [int(n) for n in counts]
-        if (
-            fused.use_fused(self.config.kernel)
-            and len(self._layout.shapes) // 2 <= fused.MAX_LAYERS
-        ):
+        if self._fused_training:
             # in place on the stacks, one class after another (the kernel sets its own
             # float mode and runs on this thread)
             slot_of, weight, total = self._schedule(picked, ys, held)
-            if self._stacks is None:
-                views = self._layout.views
-                self._stacks = fused.Stacks(
-                    self.config.layer_dims,
-                    self._layers,
-                    views(self._adam_m),
-                    views(self._adam_v),
-                    self._adam_steps,
-                )
             fused.train_event(
                 self.config,
-                self._stacks,
+                self._kernel_stacks(),
                 np.array(picked, dtype=np.int64),
                 torch.from_numpy(xs),
                 torch.from_numpy(ys),
@@ -482,6 +471,19 @@ class TorchMLP:
             return
         with _one_thread(), _flushing_denormals():
             self._train(picked, torch.from_numpy(xs), torch.from_numpy(ys), held)
+
+    def _kernel_stacks(self) -> fused.Stacks:
+        """The storage as the fused kernel reads it, taken once per allocation."""
+        if self._stacks is None:
+            views = self._layout.views
+            self._stacks = fused.Stacks(
+                self.config.layer_dims,
+                self._layers,
+                views(self._adam_m),
+                views(self._adam_v),
+                self._adam_steps,
+            )
+        return self._stacks
 
     def _schedule(
         self, classes: list[int], labels_of: np.ndarray, held: list[int]
