@@ -3,8 +3,8 @@
 //
 // Built and loaded by emdb_kg/fused_training.py (see its docstring for the
 // contract). Plain C++ without torch headers, so it compiles in about two
-// seconds; GCC vector extensions give SIMD code for whatever the target has
-// (AVX-512 where present). One thread, no reductions whose order
+// seconds; GCC vector extensions give SIMD code at the width of whatever the target
+// has (16 floats with AVX-512, 8 with AVX2, 4 elsewhere). One thread, no reductions whose order
 // depends on anything but the shapes: the same inputs give the same bits, and
 // a class gives the same bits alone as among others (each class is trained
 // on its own, start to finish).
@@ -19,15 +19,26 @@
 
 namespace {
 
-constexpr int64_t kLanes = 16;  // floats per vector (64 bytes)
-constexpr int kMaxLayers = 32;  // weight layers of a network
-typedef float vf __attribute__((vector_size(64)));
-typedef float vfu __attribute__((vector_size(64), aligned(4)));
+// The vector: the target's own width. A vector wider than the target's registers is
+// legal GCC, but GCC lowers it through the stack, a tenth of the speed.
+#if defined(__AVX512F__)
+#define EMDB_LANES 16
+#elif defined(__AVX__)
+#define EMDB_LANES 8
+#else
+#define EMDB_LANES 4
+#endif
+constexpr int64_t kLanes = EMDB_LANES;  // floats per vector
+constexpr int64_t kPad = 16;            // every width is padded to 16 floats (64 bytes)
+constexpr int kMaxLayers = 32;          // weight layers of a network
+typedef float vf __attribute__((vector_size(4 * kLanes)));
+typedef float vfu __attribute__((vector_size(4 * kLanes), aligned(4)));
+typedef int vi __attribute__((vector_size(4 * kLanes)));
 
 inline vf load(const float* p) { return *reinterpret_cast<const vfu*>(p); }
 inline void store(float* p, vf x) { *reinterpret_cast<vfu*>(p) = x; }
 inline vf splat(float s) { return vf{} + s; }
-inline int64_t padded(int64_t n) { return (n + kLanes - 1) / kLanes * kLanes; }
+inline int64_t padded(int64_t n) { return (n + kPad - 1) / kPad * kPad; }
 
 enum Epilogue { kNone = 0, kRelu = 1, kMask = 2 };
 
@@ -68,10 +79,25 @@ inline void block(int64_t K, const float* A, int64_t ars, int64_t aks, const flo
     }
 }
 
+// Register blocking: a block keeps MR x NV accumulators and NV vectors of B in
+// registers, and past the register file it spills. AVX-512 has 32 vector registers,
+// AVX2 and SSE 16. The blocking only decides which outputs are computed together:
+// each is the same sum in the same order, so the bits do not depend on it.
+#if EMDB_LANES == 16
+constexpr int kWidestPanel = 8;
 template <int NV>
 constexpr int rows_for() {
     return NV >= 8 ? 3 : NV >= 6 ? 4 : NV >= 4 ? 6 : NV >= 3 ? 8 : 12;
 }
+#else
+// measured on AVX2 (AMD EPYC, Zen 3): 3 x 4 reaches 0.9-1.0 of MKL's sgemm at the step's
+// shapes, where 6 x 2 reaches 0.73 (its B operands come from memory, so 3 x 4 fits)
+constexpr int kWidestPanel = 4;
+template <int NV>
+constexpr int rows_for() {
+    return NV >= 4 ? 3 : NV >= 2 ? 6 : 12;
+}
+#endif
 
 // The last rows of a panel, fewer than a full block.
 template <int R, int NV, int EPI, bool BIAS>
@@ -101,8 +127,8 @@ void panel(int64_t M, int64_t K, const float* A, int64_t ars, int64_t aks, const
     }
 }
 
-// C (M x 16*nvec) = [bias +] A (M x K, element (r, k) at A[r*ars + k*aks]) @ B (K x 16*nvec),
-// with the epilogue EPI. Columns go in panels of 8, 4, 2 or 1 vectors.
+// C (M x kLanes*nvec) = [bias +] A (M x K, element (r, k) at A[r*ars + k*aks]) @ B (K x
+// kLanes*nvec), with the epilogue EPI. Columns go in panels of up to kWidestPanel vectors.
 template <int EPI, bool BIAS>
 void gemm(int64_t M, int64_t K, int64_t nvec, const float* A, int64_t ars, int64_t aks,
           const float* B, int64_t ldb, float* C, int64_t ldc, const float* bias,
@@ -113,37 +139,46 @@ void gemm(int64_t M, int64_t K, int64_t nvec, const float* A, int64_t ars, int64
         const float* bo = BIAS ? bias + o : nullptr;
         const float* mo = EPI == kMask ? mask + o : nullptr;
         const int64_t left = nvec - c;
-        if (left >= 8) {
-            panel<8, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
-            c += 8;
-        } else if (left >= 4) {
-            panel<4, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
-            c += 4;
-        } else if (left >= 2) {
-            panel<2, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
-            c += 2;
-        } else {
-            panel<1, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
-            c += 1;
+        if constexpr (kWidestPanel >= 8) {
+            if (left >= 8) {
+                panel<8, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
+                c += 8;
+                continue;
+            }
         }
+        if constexpr (kWidestPanel >= 4) {
+            if (left >= 4) {
+                panel<4, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
+                c += 4;
+                continue;
+            }
+        }
+        if constexpr (kWidestPanel >= 2) {
+            if (left >= 2) {
+                panel<2, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
+                c += 2;
+                continue;
+            }
+        }
+        panel<1, EPI, BIAS>(M, K, A, ars, aks, B + o, ldb, C + o, ldc, bo, mo, ldm);
+        c += 1;
     }
 }
 
-// The sum of a vector's lanes, as a tree (halves added, four times).
+// The sum of a vector's lanes, as a tree: lane j and lane j + half added, half
+// halving down to one.
 inline float hsum(vf x) {
-    typedef int vi16 __attribute__((vector_size(64)));
-    const vi16 h8 = {8, 9, 10, 11, 12, 13, 14, 15, 0, 1, 2, 3, 4, 5, 6, 7};
-    const vi16 h4 = {4, 5, 6, 7, 0, 1, 2, 3, 12, 13, 14, 15, 8, 9, 10, 11};
-    const vi16 h2 = {2, 3, 0, 1, 6, 7, 4, 5, 10, 11, 8, 9, 14, 15, 12, 13};
-    const vi16 h1 = {1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14};
-    x += __builtin_shuffle(x, h8);
-    x += __builtin_shuffle(x, h4);
-    x += __builtin_shuffle(x, h2);
-    x += __builtin_shuffle(x, h1);
-    return x[0];
+    float t[kLanes];
+    std::memcpy(t, &x, sizeof t);
+#pragma GCC unroll 4
+    for (int64_t half = kLanes / 2; half >= 1; half /= 2) {
+#pragma GCC unroll 8
+        for (int64_t j = 0; j < half; ++j) t[j] += t[j + half];
+    }
+    return t[0];
 }
 
-// sum_i scale[i] * rows[i*ld + 0..15] over `count` rows (scale null: 1), in four
+// sum_i scale[i] * rows[i*ld + 0..kLanes-1] over `count` rows (scale null: 1), in four
 // interleaved partial sums so the additions do not wait on each other.
 inline vf column_sum(const float* rows, int64_t ld, int64_t count, const float* scale) {
     vf acc[4] = {vf{}, vf{}, vf{}, vf{}};
@@ -164,7 +199,7 @@ inline vf column_sum(const float* rows, int64_t ld, int64_t count, const float* 
 
 // Where everything of one network sits in its padded, 64-byte aligned form.
 // Hidden layer l (1..L-1) has W_l (n[l-1] x p[l]) and b_l (p[l]), p = n padded to
-// 16; the one-unit output layer has w_out (p[L-1]) and b_out (16, value at 0).
+// kPad; the one-unit output layer has w_out (p[L-1]) and b_out (kPad, value at 0).
 // Padding is zero and stays zero through Adam (zero gradient, zero moments).
 // Where the classes' parameters (or Adam moments) live: tensor i of W1, b1, W2, b2, ...
 // at address addr[i], class c's block of it at addr[i] + c * stride[i] floats, row-major
@@ -197,7 +232,7 @@ struct Net {
             off_w[l] = at;
             at += l < layers ? n[l - 1] * p[l] : p[l - 1];
             off_b[l] = at;
-            at += l < layers ? p[l] : kLanes;
+            at += l < layers ? p[l] : kPad;
         }
         size = at;
         return true;
@@ -423,19 +458,28 @@ void gradient(const Net& net, Work& wk, int64_t rows) {
     }
 }
 
-typedef int vi __attribute__((vector_size(64)));
-
-// A 16 x 16 tile transposed in registers: four rounds of the perfect shuffle
-// (row k and row k + 8 interleaved into rows 2k and 2k + 1) rotate the eight
-// bits of (row, column) by four, which swaps row and column.
+// A kLanes x kLanes tile transposed in registers: log2(kLanes) rounds of the perfect
+// shuffle (row k and row k + kLanes/2 interleaved into rows 2k and 2k + 1) rotate the
+// bits of (row, column) by half their number, which swaps row and column.
 inline void transpose_tile(const float* src, int64_t lds, float* dst, int64_t ldd) {
+#if EMDB_LANES == 16
+    constexpr int kRounds = 4;
     const vi lo = {0, 16, 1, 17, 2, 18, 3, 19, 4, 20, 5, 21, 6, 22, 7, 23};
     const vi hi = {8, 24, 9, 25, 10, 26, 11, 27, 12, 28, 13, 29, 14, 30, 15, 31};
+#elif EMDB_LANES == 8
+    constexpr int kRounds = 3;
+    const vi lo = {0, 8, 1, 9, 2, 10, 3, 11};
+    const vi hi = {4, 12, 5, 13, 6, 14, 7, 15};
+#else
+    constexpr int kRounds = 2;
+    const vi lo = {0, 4, 1, 5};
+    const vi hi = {2, 6, 3, 7};
+#endif
     vf a[kLanes], b[kLanes];
 #pragma GCC unroll 16
     for (int i = 0; i < kLanes; ++i) a[i] = load(src + i * lds);
 #pragma GCC unroll 4
-    for (int round = 0; round < 4; ++round) {
+    for (int round = 0; round < kRounds; ++round) {
 #pragma GCC unroll 8
         for (int i = 0; i < kLanes / 2; ++i) {
             b[2 * i] = __builtin_shuffle(a[i], a[i + kLanes / 2], lo);
@@ -553,7 +597,7 @@ int emdb_logits(int n_layers, const int64_t* dims, const int64_t* layers, int64_
     if (n_layers < 1 || n_layers > kMaxLayers || dims[n_layers] != 1) return -1;
     int64_t widest = 1;
     for (int l = 1; l < n_layers; ++l) {
-        if (dims[l] < 1 || dims[l] % kLanes != 0) return -2;
+        if (dims[l] < 1 || dims[l] % kPad != 0) return -2;
         if (dims[l] > widest) widest = dims[l];
     }
     constexpr int64_t kChunk = 48;  // states at a time: two hidden blocks stay in L1/L2
