@@ -34,6 +34,7 @@ few ulps of torch's (checked where Adam alone decides).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from typing import Any
 
 import numpy as np
@@ -378,9 +379,21 @@ def test_the_fused_forward_matches_torchs(
     scale = max(1.0, float(np.abs(reference).max()))
     assert np.abs(fused - reference).max() <= 2e-6 * scale * widths[1]
     last = np.array([classes - 1])
-    assert np.array_equal(pair[0].logits(x, last), fused[last])
+    if fused_training.FusedLogits.fits(widths) or _blocks_of_64_bytes(widths):
+        assert np.array_equal(pair[0].logits(x, last), fused[last])
     if fused_training.FusedLogits.fits(widths):  # torch's bmm rounds by the batch's size
         assert np.array_equal(pair[0].logits(x[-1:], last), fused[last][:, -1:])
+
+
+def _blocks_of_64_bytes(widths: tuple[int, ...]) -> bool:
+    """Whether every class's weight block is a whole number of 64-byte lines.
+
+    Where it is not, a class's block starts at a different alignment in each position of
+    torch's bmm batch, and MKL may round it differently there (seen on AMD EPYC: 20 -> 7,
+    at batch position 0 against 1): the torch forward keeps a class's bits among others
+    only for blocks that all start alike. The paper's 10-128-64-32-1 does.
+    """
+    return all(a * b % 16 == 0 and b % 16 == 0 for a, b in itertools.pairwise(widths[:-1]))
 
 
 def test_a_bank_that_grows_reads_its_new_layers() -> None:

@@ -405,7 +405,9 @@ class TorchMLP:
     def logits(self, states: np.ndarray, indices: np.ndarray | None = None) -> np.ndarray:
         """The networks' logits (K or len(indices), B) at ``states`` (B, D): with the fused
         kernel in one native call, else through torch in chunks of a fixed number of
-        states (see ``_CHUNK_STATES``)."""
+        states (see ``_CHUNK_STATES``). Through torch, a class keeps its bits among others
+        where its weight blocks are whole 64-byte lines (the paper's widths are): MKL may
+        round a block that starts elsewhere in a line differently."""
         if self._forward is None and self._fused_forward:
             self._forward = fused.FusedLogits(self.config.layer_dims, self._layers)
         if self._forward is not None:
