@@ -39,11 +39,12 @@ the same bits, and a class gives the same bits alone as among others.
 
 The kernel is compiled on first use with the machine's C++ compiler (``$CXX``,
 else ``g++``, ``c++``, ``clang++``; about two seconds) for the host CPU
-(``-march=native``), and cached under ``$EMDB_KG_CACHE_DIR`` (default
-``~/.cache/emdb_kg``) by a key of the source, the compiler's version, the
-flags and the CPU, so a shared home directory never serves one CPU's build to
-another. Without a working compiler the bank keeps the reference kernel and
-says so once with a warning.
+(``-march=native``), at its vector width (16 floats with AVX-512, 8 with AVX2,
+4 elsewhere) with register blocks sized for its register file, and cached under
+``$EMDB_KG_CACHE_DIR`` (default ``~/.cache/emdb_kg``) by a key of the source,
+the compiler's version, the flags and the CPU, so a shared home directory never
+serves one CPU's build to another. Without a working compiler the bank keeps the
+reference kernel and says so once with a warning.
 
 ``PerceptionConfig.kernel`` chooses it (``"fused"``, the default, or
 ``"reference"``).
