@@ -26,8 +26,9 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check emdb_kg sim tests bench
 	$(BIN)/mypy
 
+# -n auto: one pytest worker per core (pytest-xdist)
 test: lint
-	$(BIN)/pytest --nbmake tests notebooks
+	$(BIN)/pytest -n auto --nbmake tests notebooks
 
 test-slow: $(STAMP)
 	$(BIN)/pytest -m slow
