@@ -411,3 +411,54 @@ def test_a_bank_that_grows_reads_its_new_layers() -> None:
         reference.add_class(k)
     assert np.allclose(seen[-1], reference.logits(x), atol=1e-5)
     assert all(np.array_equal(a, seen[-1][: len(a)]) for a in seen)
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as info:
+            line = next((ln for ln in info if ln.startswith("flags")), "")
+    except OSError:
+        return set()
+    return set(line.split(":", 1)[-1].split())
+
+
+# x86-64 levels by the vector width the kernel takes there: 4 floats (SSE2), 8 (AVX2), 16
+_LEVELS = {"x86-64": set(), "x86-64-v3": {"avx2", "fma"}, "x86-64-v4": {"avx512f", "avx512bw"}}
+
+
+@pytest.mark.parametrize("level", list(_LEVELS))
+def test_every_vector_width_this_cpu_runs_agrees_with_the_reference(
+    monkeypatch: pytest.MonkeyPatch, level: str
+) -> None:
+    """The kernel built for 4, 8 and 16 floats per vector (each x86-64 level this CPU can
+    run) trains as the reference does and gives torch's logits: a machine with AVX-512
+    otherwise never builds the narrower forms, nor one without it the wider."""
+    import platform
+
+    if platform.machine() not in {"x86_64", "AMD64"} or not _LEVELS[level] <= _cpu_flags():
+        pytest.skip(f"this CPU does not run {level}")
+    if not fused_training.available():
+        pytest.skip("no C++ compiler here")
+    native = fused_training._flags
+    monkeypatch.setattr(
+        fused_training,
+        "_flags",
+        lambda: [f"-march={level}" if f == "-march=native" else f for f in native()],
+    )
+    fused_training.library.cache_clear()
+    try:
+        assert fused_training.library() is not None
+        narrow = PerceptionConfig(input_dim=3, hidden=(20, 7), batch_size=16, epochs=3)
+        for config, sizes in ((PerceptionConfig(), [400, 51, 1]), (narrow, [60, 31, 5])):
+            with pytest.MonkeyPatch.context() as mp:  # (recorded_events undoes its patches)
+                events = recorded_events(mp, sizes, seed=3, config=config)
+            assert float(np.median(assert_events_agree(events))) <= 0.1
+        pair = [perception.TorchMLP(PerceptionConfig(kernel=k)) for k in ("fused", "reference")]
+        for model in pair:
+            for k in range(3):
+                model.add_class(k)
+        x = np.random.default_rng(0).random((7, 10), dtype=np.float32)
+        fused, reference = (model.logits(x) for model in pair)
+        assert np.abs(fused - reference).max() <= 2e-6 * 128 * max(1.0, np.abs(reference).max())
+    finally:
+        fused_training.library.cache_clear()  # the native build again for the tests after
