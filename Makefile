@@ -31,7 +31,7 @@ test: lint
 	$(BIN)/pytest -n auto --nbmake tests notebooks
 
 test-slow: $(STAMP)
-	$(BIN)/pytest -m slow
+	$(BIN)/pytest -n auto -m slow
 
 demo: $(STAMP)
 	$(BIN)/emdb-kg demo --out $(OUT)/demo

@@ -20,7 +20,13 @@ from emdb_kg.perception import ClassifierBank, PerceptionConfig, epoch_orders, m
 from tests.strategies import Box, boxes, sample_inside, sample_outside, train_on_boxes
 
 SEEDS = st.integers(0, 2**31 - 1)
-MODELS = pytest.mark.parametrize("model", model_names())
+MODELS = pytest.mark.parametrize(
+    "model",
+    [
+        name if name == PerceptionConfig().model else pytest.param(name, marks=pytest.mark.slow)
+        for name in model_names()
+    ],
+)  # the default model in make test, the others (sklearn-mlp) in make test-slow
 
 
 def _sequential(bank: ClassifierBank, k: int, *, sigmoid: bool = True) -> torch.nn.Sequential:
@@ -532,6 +538,7 @@ def test_sklearn_model_learns_a_box() -> None:
     assert roc_auc_score(np.arange(1000) < 500, bank.activations(held_out)[k]) > 0.95
 
 
+@pytest.mark.slow
 def test_a_short_run_with_the_sklearn_model_conforms() -> None:
     """A 30-trial combined run on the sklearn model completes and its memory passes SHACL."""
     import dataclasses
