@@ -34,7 +34,7 @@ few ulps of torch's (checked where Adam alone decides).
 from __future__ import annotations
 
 import dataclasses
-import itertools
+import platform
 from typing import Any
 
 import numpy as np
@@ -386,14 +386,15 @@ def test_the_fused_forward_matches_torchs(
 
 
 def _blocks_of_64_bytes(widths: tuple[int, ...]) -> bool:
-    """Whether every class's weight block is a whole number of 64-byte lines.
+    """Whether every class's weight and bias blocks are whole numbers of 64-byte lines
+    (every hidden width a multiple of 16 floats).
 
     Where it is not, a class's block starts at a different alignment in each position of
     torch's bmm batch, and MKL may round it differently there (seen on AMD EPYC: 20 -> 7,
     at batch position 0 against 1): the torch forward keeps a class's bits among others
     only for blocks that all start alike. The paper's 10-128-64-32-1 does.
     """
-    return all(a * b % 16 == 0 and b % 16 == 0 for a, b in itertools.pairwise(widths[:-1]))
+    return all(width % 16 == 0 for width in widths[1:-1])
 
 
 def test_a_bank_that_grows_reads_its_new_layers() -> None:
@@ -413,15 +414,6 @@ def test_a_bank_that_grows_reads_its_new_layers() -> None:
     assert all(np.array_equal(a, seen[-1][: len(a)]) for a in seen)
 
 
-def _cpu_flags() -> set[str]:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as info:
-            line = next((ln for ln in info if ln.startswith("flags")), "")
-    except OSError:
-        return set()
-    return set(line.split(":", 1)[-1].split())
-
-
 # x86-64 levels by the vector width the kernel takes there: 4 floats (SSE2), 8 (AVX2), 16
 _LEVELS = {"x86-64": set(), "x86-64-v3": {"avx2", "fma"}, "x86-64-v4": {"avx512f", "avx512bw"}}
 
@@ -433,9 +425,8 @@ def test_every_vector_width_this_cpu_runs_agrees_with_the_reference(
     """The kernel built for 4, 8 and 16 floats per vector (each x86-64 level this CPU can
     run) trains as the reference does and gives torch's logits: a machine with AVX-512
     otherwise never builds the narrower forms, nor one without it the wider."""
-    import platform
-
-    if platform.machine() not in {"x86_64", "AMD64"} or not _LEVELS[level] <= _cpu_flags():
+    flags = set(fused_training._cpu_identity().split())  # its flags line's words among them
+    if platform.machine() not in {"x86_64", "AMD64"} or not _LEVELS[level] <= flags:
         pytest.skip(f"this CPU does not run {level}")
     if not fused_training.available():
         pytest.skip("no C++ compiler here")
