@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from rdflib import RDF, RDFS, URIRef
+from rdflib import URIRef
 
 from emdb_kg.errors import ConfigError
 from emdb_kg.memory.base import MemoryBase
 from emdb_kg.memory.terms import Object, Statement, local
 from emdb_kg.memory.terms import origin as origin_term
-from emdb_kg.memory.vocab import DISCARD_REASONS, EMDB
+from emdb_kg.memory.vocab import DISCARD_REASONS, EMDB, RDF_TYPE, RDFS_LABEL
 
 __all__ = ["NodeWriters"]
 
@@ -42,8 +42,8 @@ class NodeWriters(MemoryBase):
         if self.exists(node):
             raise ConfigError(f"{kind} {name!r} exists already")
         triples: list[Statement] = [
-            (node, RDF.type, cls),
-            (node, RDFS.label, str(label)),
+            (node, RDF_TYPE, cls),
+            (node, RDFS_LABEL, str(label)),
             (node, EMDB.origin, origin_term(origin)),
             (node, EMDB.createdAtIteration, int(iteration)),
             (node, EMDB.createdAtTrial, int(trial)),
@@ -219,7 +219,7 @@ class NodeWriters(MemoryBase):
         link = self.link_iri(child, parent)
         triples: list[Statement] = [
             (child, EMDB.subGoalOf, parent),
-            (link, RDF.type, EMDB.SubGoalLink),
+            (link, RDF_TYPE, EMDB.SubGoalLink),
             (link, EMDB.linkFrom, child),
             (link, EMDB.linkTo, parent),
             (link, EMDB.origin, origin_term(origin)),
@@ -258,7 +258,7 @@ class NodeWriters(MemoryBase):
             ) from None
         node = self.discard_iri(child, parent)
         triples: list[Statement] = [
-            (node, RDF.type, EMDB.DiscardedLink),
+            (node, RDF_TYPE, EMDB.DiscardedLink),
             (node, EMDB.linkFrom, child),
             (node, EMDB.linkTo, parent),
             (node, EMDB.origin, origin_term("bottom-up")),
@@ -304,7 +304,7 @@ class NodeWriters(MemoryBase):
         node = self.containment_iri(subset, superset)
         self._write(
             add=[
-                (node, RDF.type, EMDB.Containment),
+                (node, RDF_TYPE, EMDB.Containment),
                 (node, EMDB.subset, subset),
                 (node, EMDB.superset, superset),
                 (node, EMDB.score, float(score)),

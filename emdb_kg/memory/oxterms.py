@@ -9,6 +9,7 @@ node keeps its id; a :data:`~emdb_kg.memory.terms.Value` becomes its literal.
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Iterable, Iterator
 from typing import Any
@@ -20,6 +21,7 @@ from rdflib.graph import DATASET_DEFAULT_GRAPH_ID
 from rdflib.term import Node
 
 from emdb_kg.memory.terms import XSD_DOUBLE, XSD_INTEGER, Object, Pattern, Statement, lexical
+from emdb_kg.memory.vocab import EMDB, RDF_TYPE, RDFS_LABEL
 
 __all__ = ["OxTerm", "from_ox", "graph_name", "matching", "to_ntriples", "to_ox", "to_quads"]
 
@@ -33,11 +35,20 @@ _DATATYPES = {
 }
 
 
+_VOCABULARY: dict[Node, ox.NamedNode] = {
+    term: ox.NamedNode(term)
+    for term in (RDF_TYPE, RDFS_LABEL, *(getattr(EMDB, name) for name in EMDB.__annotations__))
+}
+"""The ontology's terms as pyoxigraph terms, made once: most patterns a memory reads by
+(``exists``, the removals of an update) name one of them."""
+
+
 def to_ox(term: Object) -> OxTerm:
     """The pyoxigraph term of an rdflib IRI, blank node or literal, or of a :data:`Value`."""
     kind = type(term)
     if kind is URIRef:
-        return ox.NamedNode(term)  # type: ignore[arg-type]
+        named = _VOCABULARY.get(term)  # type: ignore[arg-type]
+        return ox.NamedNode(term) if named is None else named  # type: ignore[arg-type]
     if kind is RDFLiteral:
         return _literal(term)  # type: ignore[arg-type]
     if kind is str or kind is int or kind is float:
@@ -96,15 +107,18 @@ def to_quads(triples: Iterable[Statement], graph: OxGraphName) -> list[ox.Quad]:
 
 _ESCAPES = str.maketrans({"\\": "\\\\", '"': '\\"', "\n": "\\n", "\r": "\\r"})
 _NOT_IN_IRI = re.compile(r'[\x00-\x20<>"{}|^`\\]')
+_INTEGER_END = f'"^^<{XSD_INTEGER}> .\n'
+_DOUBLE_END = f'"^^<{XSD_DOUBLE}> .\n'
 
 
 def to_ntriples(triples: Iterable[Statement]) -> str | None:
     """``triples`` as N-Triples text, for Oxigraph's parser to load in one call.
 
     None when a triple holds a blank node, whose label a parser need not keep.
-    An IRI that cannot be written between ``< >`` raises ValueError, as a
-    pyoxigraph ``NamedNode`` of it would; whatever else Oxigraph finds wrong
-    (a relative IRI, a bad language tag) fails the load of the whole text.
+    Every IRI and language tag is checked here, once per distinct one, as a
+    pyoxigraph ``NamedNode`` or language-tagged ``Literal`` of it would be (a
+    ValueError if not valid), so the text may be loaded with ``lenient=True``,
+    whose parser skips those checks.
     """
     try:
         return _ntriples(triples)
@@ -114,46 +128,60 @@ def to_ntriples(triples: Iterable[Statement]) -> str | None:
 
 def _ntriples(triples: Iterable[Statement]) -> str:
     iris: dict[Node, str] = {}
-    lines = []
+    lines: list[str] = []
+    append = lines.append
+    last: Node | None = None  # a write's triples mostly share their subject: look it up once
+    ss = ""
     o: Any  # dispatched on its exact type, the fastest test, which mypy does not narrow by
     for s, p, o in triples:
-        ss = iris.get(s)
-        if ss is None:
-            ss = iris[s] = _iri(s)
-        pp = iris.get(p)
-        if pp is None:
-            pp = iris[p] = _iri(p)
+        if s is not last:
+            ss = iris.get(s) or iris.setdefault(s, _iri(s))
+            last = s
+        pp = iris.get(p) or iris.setdefault(p, _iri(p))
         kind = type(o)
         if kind is URIRef:
-            oo = iris.get(o)
-            if oo is None:
-                oo = iris[o] = _iri(o)
-        elif kind is str:
-            oo = f'"{o.translate(_ESCAPES)}"'
+            append(f"{ss} {pp} {iris.get(o) or iris.setdefault(o, _iri(o))} .\n")
         elif kind is int:
-            oo = f'"{o}"^^<{XSD_INTEGER}>'
+            append(f'{ss} {pp} "{o}{_INTEGER_END}')
         elif kind is float:
-            oo = f'"{o!r}"^^<{XSD_DOUBLE}>'
+            append(f'{ss} {pp} "{o!r}{_DOUBLE_END}')
+        elif kind is str:
+            append(f'{ss} {pp} "{o.translate(_ESCAPES)}" .\n')
         elif isinstance(o, RDFLiteral):
             text = o.translate(_ESCAPES)
             if o.language:
-                oo = f'"{text}"@{o.language}'
+                oo = f'"{text}"@{_language(o.language)}'
             elif o.datatype is not None:
                 oo = f'"{text}"^^{iris.get(o.datatype) or _iri(o.datatype)}'
             else:
                 oo = f'"{text}"'
+            append(f"{ss} {pp} {oo} .\n")
         else:
-            oo = _iri(o)
-        lines.append(f"{ss} {pp} {oo} .\n")
+            append(f"{ss} {pp} {_iri(o)} .\n")
     return "".join(lines)
 
 
 def _iri(term: Node) -> str:
+    """``<term>``, once ``term`` is known to be an absolute IRI that N-Triples can hold."""
     if not isinstance(term, URIRef):
         raise _BlankNodeError
-    if _NOT_IN_IRI.search(term):
+    if _NOT_IN_IRI.search(term):  # would end the IRI early or break the line
         raise ValueError(f"not an IRI an Oxigraph store holds: {term!r}")
+    try:
+        ox.NamedNode(term)  # the IRI syntax (RFC 3987) a strict parser checks
+    except ValueError as exc:
+        raise ValueError(f"not an IRI an Oxigraph store holds: {term!r} ({exc})") from None
     return f"<{term}>"
+
+
+@functools.cache
+def _language(tag: str) -> str:
+    """``tag``, once known to be a language tag Oxigraph takes (BCP 47)."""
+    try:
+        ox.Literal("", language=tag)
+    except ValueError as exc:
+        raise ValueError(f"not a language tag an Oxigraph store holds: {tag!r} ({exc})") from None
+    return tag
 
 
 class _BlankNodeError(Exception):
@@ -165,9 +193,16 @@ def matching(store: ox.Store, pattern: Pattern, graph: OxGraphName) -> Iterator[
 
     A pattern term no quad can hold (an ill-formed IRI, say) matches nothing, as in oxrdflib.
     """
+    s, p, o = pattern
     try:
-        s, p, o = (None if t is None else to_ox(t) for t in pattern)
-        return iter(store.quads_for_pattern(s, p, o, graph))  # type: ignore[arg-type]
+        return iter(
+            store.quads_for_pattern(
+                None if s is None else to_ox(s),  # type: ignore[arg-type]
+                None if p is None else to_ox(p),  # type: ignore[arg-type]
+                None if o is None else to_ox(o),
+                graph,
+            )
+        )
     except (TypeError, ValueError):
         return iter(())
 

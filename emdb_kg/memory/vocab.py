@@ -8,10 +8,19 @@ becomes a new IRI. ``tests/test_vocab.py`` checks that this list and
 
 from __future__ import annotations
 
-from rdflib import Namespace, URIRef
+from rdflib import RDF, RDFS, Namespace, URIRef
 from rdflib.namespace import DefinedNamespace
 
-__all__ = ["DISCARD_REASONS", "EMDB", "EMDB_IRI", "MEMORY_BASE", "ORIGINS", "memory_namespace"]
+__all__ = [
+    "DISCARD_REASONS",
+    "EMDB",
+    "EMDB_IRI",
+    "MEMORY_BASE",
+    "ORIGINS",
+    "RDFS_LABEL",
+    "RDF_TYPE",
+    "memory_namespace",
+]
 
 EMDB_IRI = "https://w3id.org/emdb-kg/ontology#"
 MEMORY_BASE = "https://w3id.org/emdb-kg/memory/"
@@ -89,6 +98,12 @@ class EMDB(DefinedNamespace):
     superset: URIRef
     score: URIRef
     support: URIRef
+
+
+#: ``rdf:type`` and ``rdfs:label`` made once: rdflib's ``RDF.type`` builds a new URIRef on
+#: every access (about 2 us), and the writers state both for every node.
+RDF_TYPE: URIRef = RDF.type
+RDFS_LABEL: URIRef = RDFS.label
 
 
 #: The origins a node or link may have, by their short names.
