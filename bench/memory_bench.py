@@ -18,7 +18,8 @@ containment estimate per goal) it times, at N = 10,000 and 100,000:
     learned and each P-Node also lies, by an estimate, in a random other goal, against
     the same query text with the same bindings on a bare store of the same quads.
 
-Each figure is the best of 3 runs (of 1 at 100,000 goals).
+Each figure is the best of 5 runs (of 1 at 100,000 goals); each run times
+LongTermMemory and bare pyoxigraph in turn, as a shared machine's speed drifts.
 
 The ratio is LongTermMemory's time over bare pyoxigraph's (the performance budget:
 load, save and bulk insert within 2x, the bottom-up query <= 200 ms at 10k goals).
@@ -104,31 +105,35 @@ def cpu_name() -> str:
 
 def measure_io(n: int, folder: Path, repeat: int) -> list[tuple[str, int, float, float]]:
     """(operation, triples, LongTermMemory s, bare pyoxigraph s) of insert, save and load,
-    each the best of ``repeat`` runs."""
+    each the best of ``repeat`` runs.
+
+    Each run times LongTermMemory and bare pyoxigraph one after the other, so a slow
+    spell of a shared machine falls on both sides rather than on one side's runs.
+    """
     path = folder / f"ltm-{n}.ttl"
-    t_insert = t_save = float("inf")
-    triples = 0
+    quads: list[ox.Quad] = []
     prefixes: dict[str, str] = {}
+    triples = 0
+    t_insert = t_save = t_load = b_insert = b_save = b_load = float("inf")
     for _ in range(repeat):
         ltm = LongTermMemory(run_id=RUN)
         start = time.perf_counter()
         with ltm.batch():
             build(ltm, n)
         t_insert = min(t_insert, time.perf_counter() - start)
-        triples = len(ltm)
-        prefixes = {p: str(ns) for p, ns in ltm.graph.namespaces()}
         start = time.perf_counter()
         ltm.save(path)
         t_save = min(t_save, time.perf_counter() - start)
+        if not quads:  # the bare side's input: the same quads, built beforehand
+            triples = len(ltm)
+            prefixes = {p: str(ns) for p, ns in ltm.graph.namespaces()}
+            quads = [
+                ox.Quad(t.subject, t.predicate, t.object, GRAPH)
+                for t in ox.parse(path=path, format=ox.RdfFormat.TURTLE)
+            ]
         del ltm
         gc.collect()
 
-    quads = [
-        ox.Quad(t.subject, t.predicate, t.object, GRAPH)
-        for t in ox.parse(path=path, format=ox.RdfFormat.TURTLE)
-    ]
-    b_insert = b_save = float("inf")
-    for _ in range(repeat):
         bare = ox.Store()
         start = time.perf_counter()
         bare.extend(quads)
@@ -138,11 +143,7 @@ def measure_io(n: int, folder: Path, repeat: int) -> list[tuple[str, int, float,
         b_save = min(b_save, time.perf_counter() - start)
         del bare
         gc.collect()
-    del quads
-    gc.collect()
 
-    t_load = b_load = float("inf")
-    for _ in range(repeat):
         start = time.perf_counter()
         ox.Store().load(path=path, format=ox.RdfFormat.TURTLE, to_graph=GRAPH)
         b_load = min(b_load, time.perf_counter() - start)
@@ -159,8 +160,8 @@ def measure_io(n: int, folder: Path, repeat: int) -> list[tuple[str, int, float,
 
 
 def repeat(n: int) -> int:
-    """How many runs each figure is the best of: 3, or 1 at 100,000 goals and more."""
-    return 3 if n < 100_000 else 1
+    """How many runs each figure is the best of: 5, or 1 at 100,000 goals and more."""
+    return 5 if n < 100_000 else 1
 
 
 def measure_bottom_up(n: int, folder: Path, repeat: int) -> tuple[str, int, float, float]:
