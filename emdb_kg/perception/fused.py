@@ -282,19 +282,6 @@ class FusedLogits:
         if code != 0:
             raise ValueError(f"the fused forward refused its arguments (code {code})")
         return out
-        code = lib.emdb_logits(
-            len(self.dims) - 1,
-            ctypes.c_void_p(self.dims.data_ptr()),
-            ctypes.c_void_p(self._addresses.data_ptr()),
-            n,
-            None if picked is None else picked.ctypes.data_as(ctypes.c_void_p),
-            x.shape[0],
-            x.ctypes.data_as(ctypes.c_void_p),
-            out.ctypes.data_as(ctypes.c_void_p),
-        )
-        if code != 0:
-            raise ValueError(f"the fused forward refused its arguments (code {code})")
-        return out
 
 
 def _layered(tensors: Sequence[torch.Tensor], dims: Sequence[int], name: str) -> np.ndarray:
