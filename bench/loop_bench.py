@@ -18,16 +18,16 @@ It then prints, for the non-training time, the milliseconds per iteration over
 the first and the last 100 trials of the classify phase, and their ratio: a
 loop whose per-iteration overhead grows with its history shows a ratio above 1.
 Run: ``python bench/loop_bench.py`` (``--trials 300`` for a quick look;
-``--methods combined``; ``--repeats 3`` takes every figure's median over three
-identical runs, since a window of 100 trials is a few tenths of a second of
-non-training time and one run's clock moves it by a tenth).
+``--methods combined``; ``--repeats 5`` takes every figure's minimum over five
+identical runs: a window of 100 trials is a few tenths of a second of
+non-training time, and on a shared machine whose speed drifts by 1.5-2x a slow
+spell over one window moves its figure by half).
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
-import statistics
 import time
 from collections.abc import Callable
 from typing import Any
@@ -191,26 +191,28 @@ def profile_run(method: str, trials: int, seed: int) -> dict[str, Any]:
     }
 
 
-def _median_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
-    """One run's figures with every timing replaced by its median over ``runs`` (runs of
-    the same method and seed, so the same trials and the same work; only the clock
-    differs)."""
+def _fastest_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """One run's figures with every timing replaced by its minimum over ``runs``.
+
+    The runs are of the same method and seed, so the same trials and the same work;
+    only the clock differs, and a timing's minimum is that work's time with the least
+    interference from the rest of the machine (as ``timeit`` reports it)."""
     if len(runs) == 1:
         return runs[0]
     if len({r["iterations"] for r in runs}) != 1:
         raise RuntimeError("repeated runs of one seed did different work")
 
-    def median(values: list[float]) -> float:
-        return float(statistics.median(values))
+    def fastest(values: list[float]) -> float:
+        return float(min(values))
 
     out = dict(runs[0])
-    out["seconds"] = median([r["seconds"] for r in runs])
-    out["split"] = {c: median([r["split"][c] for r in runs]) for c in runs[0]["split"]}
+    out["seconds"] = fastest([r["seconds"] for r in runs])
+    out["split"] = {c: fastest([r["split"][c] for r in runs]) for c in runs[0]["split"]}
     for window in ("first", "last"):
-        out[window] = {c: median([r[window][c] for r in runs]) for c in runs[0][window]}
+        out[window] = {c: fastest([r[window][c] for r in runs]) for c in runs[0][window]}
     for key in ("paper_end", "end"):
         if runs[0][key] is not None:
-            out[key] = median([r[key] for r in runs])
+            out[key] = fastest([r[key] for r in runs])
     return out
 
 
@@ -225,7 +227,7 @@ def main() -> None:
         type=int,
         default=1,
         help="run each method this many times (the same seed: the same work) and take each "
-        "figure's median over them, which steadies the 100-trial windows",
+        "figure's minimum over them, which steadies the 100-trial windows",
     )
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -233,13 +235,13 @@ def main() -> None:
         cpu = next((ln.split(":", 1)[1].strip() for ln in info if "model name" in ln), "unknown")
     print(
         f"cpu: {cpu}; {args.trials} trials, seed {args.seed}, one torch thread, "
-        f"median of {args.repeats} run(s)\n"
+        f"best of {args.repeats} run(s)\n"
     )
     columns = (*CATEGORIES, "remainder")
     print(f"{'method':<10} {'ms/it':>7} " + " ".join(f"{c:>12}" for c in columns))
     results = {}
     for method in args.methods.split(","):
-        r = _median_run([profile_run(method, args.trials, args.seed) for _ in range(args.repeats)])
+        r = _fastest_run([profile_run(method, args.trials, args.seed) for _ in range(args.repeats)])
         results[method] = r
         per = 1000 * r["seconds"] / r["iterations"]
         shares = " ".join(
