@@ -127,7 +127,7 @@ def to_ntriples(triples: Iterable[Statement]) -> str | None:
 
 
 def _ntriples(triples: Iterable[Statement]) -> str:
-    iris: dict[Node, str] = {}
+    iris = dict(_VOCABULARY_TEXT)  # the ontology's terms, checked once at import
     lines: list[str] = []
     append = lines.append
     last: Node | None = None  # a write's triples mostly share their subject: look it up once
@@ -159,6 +159,9 @@ def _ntriples(triples: Iterable[Statement]) -> str:
         else:
             append(f"{ss} {pp} {_iri(o)} .\n")
     return "".join(lines)
+
+
+_VOCABULARY_TEXT: dict[Node, str] = {term: f"<{term}>" for term in _VOCABULARY}
 
 
 def _iri(term: Node) -> str:
