@@ -1,10 +1,10 @@
 """The graph a memory lives in: opened by backend name, written in versioned changes.
 
 Writes are queued and reach the store together: at once outside a batch, and
-at the end of a :meth:`MemoryBase.batch` (or before the next read) inside one.
-On an Oxigraph store they go in as one load of N-Triples text by Oxigraph's
-own parser, past oxrdflib's term-by-term conversion; on a SPARQL endpoint as
-one update.
+at the end of a :meth:`MemoryBase.batch` (or before the next read, or every
+:data:`FLUSH_AT` triples) inside one. On an Oxigraph store they go in as loads
+of N-Triples text by Oxigraph's own parser, past oxrdflib's term-by-term
+conversion; on a SPARQL endpoint as updates.
 """
 
 from __future__ import annotations
@@ -164,8 +164,8 @@ class MemoryBase:
 
         ``with ltm.batch(): ...`` queues every write (``add_goal``,
         ``set_confidence``, ...) and sends the queue at the end: on Oxigraph as
-        one bulk load, on a SPARQL endpoint as one update (a batch of more than
-        :data:`FLUSH_AT` triples goes in parts). Reads inside the batch see its
+        a bulk load, on a SPARQL endpoint as an update, of at most :data:`FLUSH_AT`
+        triples each (a longer batch goes in parts). Reads inside the batch see its
         writes (a query sends the queue first), ``version`` counts each write as
         outside a batch, and batches nest (the outermost one sends). A batch is
         not a transaction: if its body raises, the writes made so far still
