@@ -10,7 +10,6 @@ node keeps its id; a :data:`~emdb_kg.memory.terms.Value` becomes its literal.
 from __future__ import annotations
 
 import functools
-import re
 from collections.abc import Iterable, Iterator
 from typing import Any
 
@@ -106,9 +105,10 @@ def to_quads(triples: Iterable[Statement], graph: OxGraphName) -> list[ox.Quad]:
 
 
 _ESCAPES = str.maketrans({"\\": "\\\\", '"': '\\"', "\n": "\\n", "\r": "\\r"})
-_NOT_IN_IRI = re.compile(r'[\x00-\x20<>"{}|^`\\]')
 _INTEGER_END = f'"^^<{XSD_INTEGER}> .\n'
 _DOUBLE_END = f'"^^<{XSD_DOUBLE}> .\n'
+_VOCABULARY_TEXT: dict[Node, str] = {term: f"<{term}>" for term in _VOCABULARY}
+"""The ontology's terms as N-Triples, checked once (as NamedNodes, in ``_VOCABULARY``)."""
 
 
 def to_ntriples(triples: Iterable[Statement]) -> str | None:
@@ -127,7 +127,7 @@ def to_ntriples(triples: Iterable[Statement]) -> str | None:
 
 
 def _ntriples(triples: Iterable[Statement]) -> str:
-    iris = dict(_VOCABULARY_TEXT)  # the ontology's terms, checked once at import
+    iris = dict(_VOCABULARY_TEXT)
     lines: list[str] = []
     append = lines.append
     last: Node | None = None  # a write's triples mostly share their subject: look it up once
@@ -161,17 +161,12 @@ def _ntriples(triples: Iterable[Statement]) -> str:
     return "".join(lines)
 
 
-_VOCABULARY_TEXT: dict[Node, str] = {term: f"<{term}>" for term in _VOCABULARY}
-
-
 def _iri(term: Node) -> str:
     """``<term>``, once ``term`` is known to be an absolute IRI that N-Triples can hold."""
     if not isinstance(term, URIRef):
         raise _BlankNodeError
-    if _NOT_IN_IRI.search(term):  # would end the IRI early or break the line
-        raise ValueError(f"not an IRI an Oxigraph store holds: {term!r}")
-    try:
-        ox.NamedNode(term)  # the IRI syntax (RFC 3987) a strict parser checks
+    try:  # the IRI syntax (RFC 3987) a strict parser checks, which also refuses every
+        ox.NamedNode(term)  # character that would end an IRI early or break a line
     except ValueError as exc:
         raise ValueError(f"not an IRI an Oxigraph store holds: {term!r} ({exc})") from None
     return f"<{term}>"
