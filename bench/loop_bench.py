@@ -202,17 +202,14 @@ def _fastest_run(runs: list[dict[str, Any]]) -> dict[str, Any]:
     if len({r["iterations"] for r in runs}) != 1:
         raise RuntimeError("repeated runs of one seed did different work")
 
-    def fastest(values: list[float]) -> float:
-        return float(min(values))
-
     out = dict(runs[0])
-    out["seconds"] = fastest([r["seconds"] for r in runs])
-    out["split"] = {c: fastest([r["split"][c] for r in runs]) for c in runs[0]["split"]}
+    out["seconds"] = min(r["seconds"] for r in runs)
+    out["split"] = {c: min(r["split"][c] for r in runs) for c in runs[0]["split"]}
     for window in ("first", "last"):
-        out[window] = {c: fastest([r[window][c] for r in runs]) for c in runs[0][window]}
+        out[window] = {c: min(r[window][c] for r in runs) for c in runs[0][window]}
     for key in ("paper_end", "end"):
         if runs[0][key] is not None:
-            out[key] = fastest([r[key] for r in runs])
+            out[key] = min(r[key] for r in runs)
     return out
 
 
