@@ -1,13 +1,13 @@
 // One training event of the classifier bank in one call: forward, hand-written
 // backward and torch's fused-Adam arithmetic, for every step of every class.
 //
-// Built and loaded by emdb_kg/fused_training.py (see its docstring for the
+// Built and loaded by emdb_kg/perception/fused.py (see its docstring for the
 // contract). Plain C++ without torch headers, so it compiles in about two
 // seconds; GCC vector extensions give SIMD code at the width of whatever the
 // target has (16 floats with AVX-512, 8 with AVX2, 4 elsewhere). One thread, no
-// reductions whose order depends on anything but the shapes: the same inputs give the same bits, and
-// a class gives the same bits alone as among others (each class is trained
-// on its own, start to finish).
+// reductions whose order depends on anything but the shapes: the same inputs
+// give the same bits, and a class gives the same bits alone as among others
+// (each class is trained on its own, start to finish).
 
 #include <cmath>
 #include <cstdint>
