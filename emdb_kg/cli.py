@@ -24,6 +24,7 @@ from rdflib.term import Node
 from emdb_kg import __version__
 from emdb_kg.errors import ConfigError, EmdbError, InputError, QueryError
 from emdb_kg.memory import BACKENDS, LongTermMemory, QueryResult
+from emdb_kg.memory.oxterms import check_iri
 
 __all__ = ["main", "parse_binding"]
 
@@ -45,20 +46,16 @@ def parse_binding(text: str, memory: LongTermMemory) -> tuple[str, Node]:
     if not sep or not _VAR.match(name):
         raise QueryError(f"binding {text!r} is not of the form name=value")
     if value.startswith("<"):
-        if (
-            not value.endswith(">")
-            or len(value) < 3
-            or any(c in value[1:-1] for c in ' <>"{}|^`\\')
-        ):
+        if not value.endswith(">") or len(value) < 3:
             raise QueryError(f"binding {name!r}: {value!r} is not a well-formed <IRI>")
-        return name, URIRef(value[1:-1])
+        return name, _checked_iri(name, value[1:-1])
     match = _CURIE.match(value)
     if match:
         namespaces = dict(memory.graph.namespace_manager.namespaces())
         base = namespaces.get(match.group(1))
         if base is None:
             raise QueryError(f"binding {name!r}: unknown prefix {match.group(1)!r}")
-        return name, URIRef(str(base) + match.group(2))
+        return name, _checked_iri(name, str(base) + match.group(2))
     try:
         if _INT.match(value):
             return name, Literal(int(value))
@@ -71,6 +68,15 @@ def parse_binding(text: str, memory: LongTermMemory) -> tuple[str, Node]:
     if len(value) >= 2 and value[0] == value[-1] == '"':
         return name, Literal(value[1:-1])
     return name, Literal(value)
+
+
+def _checked_iri(name: str, iri: str) -> URIRef:
+    """``iri`` as a term, if a store can hold it (as the query would find out, later)."""
+    try:
+        check_iri(iri)
+    except ValueError as exc:
+        raise QueryError(f"binding {name!r}: {exc}") from None
+    return URIRef(iri)
 
 
 # ---------------------------------------------------------------- output

@@ -118,6 +118,22 @@ def test_parse_binding_kinds() -> None:
         parse_binding("1x=3", ltm)
 
 
+@pytest.mark.parametrize(
+    "value",
+    [
+        "emdb:Goal#",  # a second '#': no IRI holds one (found by test_hostile's strategy)
+        "<relative/iri>",  # no scheme
+        "<http://a/b c>",  # a character that ends an IRI
+        "<http://a/b\\c>",
+    ],
+)
+def test_parse_binding_refuses_an_iri_no_store_holds(value: str) -> None:
+    """A bound IRI is checked as a store checks it, so the query never fails on it later."""
+    ltm = LongTermMemory(run_id="demo")
+    with pytest.raises(QueryError, match="not an IRI an Oxigraph store holds"):
+        parse_binding(f"x={value}", ltm)
+
+
 def test_python_dash_m_works(saved: Path) -> None:
     """`python -m emdb_kg` runs the same CLI in a fresh process, with no traceback on errors."""
     done = subprocess.run(

@@ -22,7 +22,16 @@ from rdflib.term import Node
 from emdb_kg.memory.terms import XSD_DOUBLE, XSD_INTEGER, Object, Pattern, Statement, lexical
 from emdb_kg.memory.vocab import EMDB, RDF_TYPE, RDFS_LABEL
 
-__all__ = ["OxTerm", "from_ox", "graph_name", "matching", "to_ntriples", "to_ox", "to_quads"]
+__all__ = [
+    "OxTerm",
+    "check_iri",
+    "from_ox",
+    "graph_name",
+    "matching",
+    "to_ntriples",
+    "to_ox",
+    "to_quads",
+]
 
 OxTerm = ox.NamedNode | ox.BlankNode | ox.Literal
 OxGraphName = ox.NamedNode | ox.BlankNode | ox.DefaultGraph
@@ -161,14 +170,23 @@ def _ntriples(triples: Iterable[Statement]) -> str:
     return "".join(lines)
 
 
+def check_iri(text: str) -> None:
+    """Raise ValueError (with the reason) unless ``text`` is an absolute IRI a store holds.
+
+    The IRI syntax (RFC 3987) a strict parser checks, by pyoxigraph's ``NamedNode``: it
+    also refuses every character that would end an IRI early or break a line.
+    """
+    try:
+        ox.NamedNode(text)
+    except ValueError as exc:
+        raise ValueError(f"not an IRI an Oxigraph store holds: {text!r} ({exc})") from None
+
+
 def _iri(term: Node) -> str:
     """``<term>``, once ``term`` is known to be an absolute IRI that N-Triples can hold."""
     if not isinstance(term, URIRef):
         raise _BlankNodeError
-    try:  # the IRI syntax (RFC 3987) a strict parser checks, which also refuses every
-        ox.NamedNode(term)  # character that would end an IRI early or break a line
-    except ValueError as exc:
-        raise ValueError(f"not an IRI an Oxigraph store holds: {term!r} ({exc})") from None
+    check_iri(term)
     return f"<{term}>"
 
 
