@@ -280,6 +280,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         workers=args.workers,
         backend=args.backend,
         address=args.address,
+        methods=[m for m in args.methods.split(",") if m],
         redraw=args.redraw,
     )
     print(
@@ -291,7 +292,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
             continue
         print(
             f"{method:<10} {row['last100_mean']:>16.2f} {row['last100_std']:>12.2f} "
-            f"{row['oracle_ratio'] or float('nan'):>9.2f} {paper[method]:>6}"
+            f"{row['oracle_ratio'] or float('nan'):>9.2f} {paper.get(method, '-'):>6}"
         )
     print(f"wrote {args.out}/figure4.png, summary.json, table2.md, goal-tree-*.html")
     return 0
@@ -371,7 +372,11 @@ def _parser() -> argparse.ArgumentParser:
     file_command("info", "count a saved memory's nodes by class", _cmd_info)
 
     r = sub.add_parser("run", help="run one method of the paper's experiments in a world")
-    r.add_argument("--method", choices=["baseline", "top-down", "combined"], default="combined")
+    r.add_argument(
+        "--method",
+        default="combined",
+        help="baseline, top-down, combined or lifelong (or an ablation: combined+links, ...)",
+    )
     r.add_argument("--runs", type=int, default=1, help="how many runs (seeds S, S+1, ...)")
     r.add_argument("--trials", type=int, default=750, help="trials per run (the paper: 750)")
     r.add_argument("--seed", type=int, default=0, help="the first run's seed")
@@ -450,6 +455,11 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--backend", choices=["process", "ray"], default="process")
     rp.add_argument("--address", default=None, help="an existing Ray cluster (ray backend)")
     rp.add_argument(
+        "--methods",
+        default="baseline,top-down,combined,lifelong",
+        help="comma-separated methods (or ablations such as combined+fade)",
+    )
+    rp.add_argument(
         "--redraw", action="store_true", help="redraw the figure and tables from the runs in OUT"
     )
     rp.set_defaults(handler=_cmd_reproduce)
@@ -462,7 +472,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=int, default=30_000, help="primitive env steps per run")
     b.add_argument("--seed", type=int, default=0, help="the first run's seed")
     b.add_argument(
-        "--methods", default="combined,top-down,ppo,dqn,random", help="comma-separated methods"
+        "--methods",
+        default="combined,top-down,lifelong,ppo,dqn,random",
+        help="comma-separated methods",
     )
     b.add_argument("--out", default="results/benchmark", help="output folder")
     b.add_argument(

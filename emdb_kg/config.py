@@ -58,12 +58,13 @@ from emdb_kg.loop.effectance import ExternalEffectanceConfig
 from emdb_kg.loop.novelty import NoveltyConfig
 from emdb_kg.loop.prospection import ProspectionConfig
 from emdb_kg.loop.topdown import TopDownConfig
+from emdb_kg.loop.value import ValueConfig
 from emdb_kg.perception import PerceptionConfig
 
 if TYPE_CHECKING:
     from _typeshed import DataclassInstance
 
-__all__ = ["METHODS", "MethodConfig", "load_config", "preset"]
+__all__ = ["ABLATIONS", "METHODS", "PAPER_METHODS", "MethodConfig", "load_config", "preset"]
 
 
 @dataclass(frozen=True)
@@ -71,7 +72,7 @@ class MethodConfig:
     """Everything that defines one method of the paper's experiments, in any world."""
 
     name: str = "combined"
-    """The method's name: ``baseline``, ``top-down`` or ``combined``."""
+    """The method's name: ``baseline``, ``top-down``, ``combined`` or ``lifelong``."""
     progress_reward: bool = False
     """Reward the missions at every step of progress, where the world measures progress
     (the baseline), instead of only when they are met."""
@@ -125,6 +126,10 @@ class MethodConfig:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     """The perceptual classes' network, training and confidence window."""
 
+    value: ValueConfig = field(default_factory=ValueConfig)
+    """Goals and links valued by what they bring the mission (all off in the paper's
+    methods; see :mod:`emdb_kg.loop.value`)."""
+
     def __post_init__(self) -> None:
         if not 0.0 < self.attenuation < 1.0:
             raise ConfigError(f"attenuation must lie in (0, 1), not {self.attenuation}")
@@ -168,16 +173,35 @@ METHODS: dict[str, MethodConfig] = {
         prospection=ProspectionConfig(weight=None),
     ),
     "combined": MethodConfig(name="combined"),
+    "lifelong": MethodConfig(
+        name="lifelong",
+        value=ValueConfig(links=True, satisfied=True, fade=True, exploit=True),
+    ),
 }
-"""The paper's three methods."""
+"""The paper's three methods, and ``lifelong``: ``combined`` with every mechanism of
+:mod:`emdb_kg.loop.value`, one setting for every world."""
+
+PAPER_METHODS = ("baseline", "top-down", "combined")
+"""The paper's methods, whose recorded series never move."""
+
+LIFELONG_MECHANISMS = ("links", "satisfied", "fade", "exploit")
+"""The mechanisms ``lifelong`` adds to ``combined``, each a switch of ValueConfig."""
+
+ABLATIONS: dict[str, MethodConfig] = {
+    f"combined+{m}": MethodConfig(name=f"combined+{m}", value=ValueConfig(**{m: True}))
+    for m in LIFELONG_MECHANISMS
+}
+"""``combined`` with one of ``lifelong``'s mechanisms alone, to measure each apart."""
 
 
 def preset(name: str) -> MethodConfig:
-    """The preset of method ``name``; an unknown name raises ConfigError."""
-    try:
-        return METHODS[name]
-    except KeyError:
-        raise ConfigError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}") from None
+    """The preset of method ``name`` (a method or an ablation); an unknown name raises
+    ConfigError."""
+    found = METHODS.get(name) or ABLATIONS.get(name)
+    if found is None:
+        known = ", ".join([*METHODS, *ABLATIONS])
+        raise ConfigError(f"unknown method {name!r}; choose one of {known}")
+    return found
 
 
 # ---------------------------------------------------------------- config files

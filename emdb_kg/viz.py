@@ -33,6 +33,15 @@ LINK_STYLES: dict[str, dict[str, object]] = {
     str(EMDB.TopDown): {"color": "#8c8c8c", "width": 1.5, "dashes": False},
     str(EMDB.BottomUp): {"color": "#1f5fbf", "width": 4, "dashes": True},
 }
+RETIRED_STYLE: dict[str, object] = {"color": "#c8c8c8", "dashes": [2, 7]}
+"""A retired link (the lifelong method): light and dotted, still drawn."""
+
+
+def value_width(value: float) -> float:
+    """The width of a link worth ``value`` (in [0, 1]): 1 for nothing, 7 for the whole."""
+    return 1.0 + 6.0 * min(1.0, max(0.0, value))
+
+
 _ORIGIN_NAMES = {
     str(EMDB.EnvironmentEffect): "environment effect",
     str(EMDB.TopDown): "top-down sub-goal",
@@ -76,6 +85,11 @@ def goal_tree_html(ltm: LongTermMemory, path: str | Path, *, title: str = "") ->
 
     goals = ltm.query("goals").values()
     edges = ltm.query("goal_tree").values()
+    valued = {
+        (row["goal"], row["upstream"]): row
+        for row in ltm.query("goal_values").values()
+        if row["kind"] == "link"
+    }
     ids = [row["goal"] for row in goals]
     level = _levels([(e["child"], e["parent"]) for e in edges], ids)
     net = Network(
@@ -103,15 +117,20 @@ def goal_tree_html(ltm: LongTermMemory, path: str | Path, *, title: str = "") ->
     drawn_ids = set(ids)
     edges = [e for e in edges if e["child"] in drawn_ids and e["parent"] in drawn_ids]
     for edge in edges:
-        style = LINK_STYLES.get(edge["origin"] or "", {"color": "#444444", "width": 1.5})
+        style = dict(LINK_STYLES.get(edge["origin"] or "", {"color": "#444444", "width": 1.5}))
+        title = _ORIGIN_NAMES.get(edge["origin"] or "", "link")
+        value = valued.get((edge["child"], edge["parent"]))
+        if value is not None:  # a valued link: its width says what it brings
+            style["width"] = value_width(float(value["value"]))
+            title += (
+                f"\nvalue {float(value['value']):.2f} over {float(value['evidence']):.1f} trials"
+            )
+            if value["retired"] in (True, "true", "True"):
+                style.update(RETIRED_STYLE)
+                title += f"\nretired at trial {value['retiredAtTrial']}"
         bottom_up += edge["origin"] == str(EMDB.BottomUp)
         # drawn from the upstream goal down to its sub-goal, as in the paper's figures
-        net.add_edge(
-            edge["parent"],
-            edge["child"],
-            title=_ORIGIN_NAMES.get(edge["origin"] or "", "link"),
-            **style,
-        )
+        net.add_edge(edge["parent"], edge["child"], title=title, **style)
     net.set_options(
         json.dumps(
             {
@@ -134,7 +153,7 @@ def goal_tree_html(ltm: LongTermMemory, path: str | Path, *, title: str = "") ->
         )
     )
     html = _offline(net.generate_html(notebook=False))
-    html = html.replace("<body>", "<body>\n" + _legend(title), 1)
+    html = html.replace("<body>", "<body>\n" + _legend(title, valued=bool(valued)), 1)
     out = Path(path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -156,7 +175,7 @@ def _offline(html: str) -> str:
     return _EXTERNAL.sub("", html)
 
 
-def _legend(title: str) -> str:
+def _legend(title: str, *, valued: bool = False) -> str:
     """A heading and a colour key above the network (static HTML, no scripts)."""
     from html import escape
 
@@ -174,6 +193,11 @@ def _legend(title: str) -> str:
         '<span style="margin-left:18px;color:#8c8c8c">&#8212;&#8212; top-down link</span>'
         '<span style="margin-left:18px;color:#1f5fbf;font-weight:bold">- - - bottom-up link</span>'
     )
+    if valued:
+        links += (
+            '<span style="margin-left:18px;color:#999999">&middot; &middot; &middot; retired link'
+            "</span>; a link's width is its value"
+        )
     heading = f"<h3 style='margin:6px 10px'>{escape(title)}</h3>" if title else ""
     return (
         f"{heading}<div style='font:14px sans-serif;margin:4px 10px 8px'>"

@@ -19,7 +19,7 @@ import pytest
 from rdflib import Graph
 from rdflib.compare import graph_diff, isomorphic, to_isomorphic
 
-from emdb_kg.config import METHODS, MethodConfig, load_config, preset
+from emdb_kg.config import PAPER_METHODS, MethodConfig, load_config, preset
 from emdb_kg.runs.experiments import run_one, write_trials
 
 SERIES = Path(__file__).parent / "data" / "series"
@@ -45,7 +45,7 @@ def legacy(config: MethodConfig) -> MethodConfig:
 @pytest.mark.parametrize(
     "seed", [0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2))]
 )  # seeds 1 and 2 in make test-slow: the default suite stays within its minutes
-@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("method", PAPER_METHODS)
 def test_recorded_series_is_reproduced(method: str, seed: int, tmp_path: Path) -> None:
     """The run writes the recorded trials.csv byte for byte and an isomorphic memory."""
     recorded = SERIES / f"{method}-{seed}"
@@ -61,7 +61,7 @@ def test_recorded_series_is_reproduced(method: str, seed: int, tmp_path: Path) -
         pytest.fail(f"memory differs: missing {missing}, extra {extra}")
 
 
-@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("method", PAPER_METHODS)
 def test_the_benchmarks_earlier_config_is_the_recorded_one(method: str) -> None:
     """bench/earlier.toml, which times the refactor alone, is exactly these settings."""
     earlier = Path(__file__).parent.parent / "bench" / "earlier.toml"

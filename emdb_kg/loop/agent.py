@@ -30,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from rdflib import URIRef
@@ -38,10 +38,13 @@ from rdflib import URIRef
 from emdb_kg.config import MethodConfig
 from emdb_kg.errors import ConfigError
 from emdb_kg.loop.compiled import MemoryView, compile_memory
+from emdb_kg.loop.effectance import EffectRule, ExternalEffectance
 from emdb_kg.loop.internal import InternalPolicy
 from emdb_kg.loop.learning import Step, learn
 from emdb_kg.loop.motivation import MissionDrive
 from emdb_kg.loop.policies import build_internal_policies
+from emdb_kg.loop.topdown import InternalEffectance
+from emdb_kg.loop.value import GoalValues
 from emdb_kg.loop.world import Mission, StepOutcome, TrialStart, World, check_world
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.perception import ClassifierBank
@@ -113,6 +116,10 @@ class Agent:
         ]
         self._pursued = frozenset(m.name for m in self.missions)
         self.internal: dict[str, InternalPolicy] = build_internal_policies(config)
+        self.values: GoalValues | None = (
+            GoalValues(config.value, [m.name for m in self.missions]) if config.value.any else None
+        )
+        """What goals and links bring the mission (the lifelong method; None in the paper's)."""
         self.policies: list[str] = [
             *self.domain,
             *(name for name, p in self.internal.items() if p.enabled),
@@ -144,8 +151,11 @@ class Agent:
         self._needed = np.zeros(0, dtype=bool)  # the classes the iteration reads
         # the last goal walk: its view, its inputs (drives' activations, floors), its result
         self._goals_view: MemoryView | None = None
-        self._goals_key: tuple[tuple[tuple[str, float], ...], dict[int, float]] | None = None
+        self._goals_key: tuple[Any, ...] | None = None
         self._goals_walked = np.zeros(0)
+        self._gate_mask = np.zeros(0, dtype=bool)  # the classes the value gates read
+        self.exploited = False
+        """Whether the last choice was made from the mission's C-Nodes alone (lifelong)."""
 
     # ------------------------------------------------------------ set-up
 
@@ -270,6 +280,17 @@ class Agent:
         name = names[dimension] if 0 <= dimension < len(names) else "?"
         return f"Effect on {name} recreated"
 
+    @property
+    def effect_rule(self) -> EffectRule:
+        """What an environment effect is (external effectance's rule)."""
+        return cast(ExternalEffectance, self.internal[ExternalEffectance.name]).rule
+
+    @property
+    def topdown_delta(self) -> float:
+        """The rise of its P-Node's activation that rewards a top-down goal."""
+        topdown = cast(InternalEffectance, self.internal[InternalEffectance.name])
+        return float(topdown.config.threshold_delta)
+
     # ------------------------------------------------------------ activations
 
     def class_activations(self, needed: np.ndarray | None = None) -> np.ndarray:
@@ -315,6 +336,9 @@ class Agent:
         for policy in self.internal.values():
             for g, floor in policy.goal_floors(self).items():
                 floors[g] = max(floors.get(g, floor), floor)
+        values = self.values
+        if values is not None:
+            return self._valued_goal_activations(values, floors)
         # the walk below is over every goal: skipped while none of its inputs changed
         key = (tuple((m, d.activation) for m, d in self.drives.items()), floors)
         if view is self._goals_view and key == self._goals_key:
@@ -333,6 +357,45 @@ class Agent:
         self._goals_view, self._goals_key, self._goals_walked = view, key, acts.copy()
         return acts
 
+    def _valued_goal_activations(self, values: GoalValues, floors: dict[int, float]) -> np.ndarray:
+        """The goal walk of the lifelong method: a link carries its value's share of the
+        upstream activation, a closed goal (retired, or satisfied in this state) takes
+        none, and an effect goal's floor is scaled by its learning progress."""
+        view = self.view
+        mask = np.zeros(len(self.bank), dtype=bool)
+        mask[: len(self._needed)] = self._needed[: len(self.bank)]
+        mask[values.needed_classes(self)] = True
+        self._gate_mask = mask
+        gates = values.gates(self, self.class_activations(mask))
+        factors = values.link_factors(self)
+        roots = values.root_factors(self) * self.config.attenuation
+        root = max((d.activation for d in self.drives.values()), default=0.0)
+        floors = {g: f * values.floor_scale(self, g) for g, f in floors.items()}
+        key = (
+            tuple((m, d.activation) for m, d in self.drives.items()),
+            floors,
+            gates.tobytes(),
+            values.version,
+        )
+        if view is self._goals_view and key == self._goals_key:
+            return self._goals_walked.copy()
+        acts = np.zeros(len(view.goals))
+        for g in view.order:
+            if not gates[g]:
+                continue
+            value = 0.0
+            drive = view.goal_drive[g]
+            if drive is not None and drive in self.drives:
+                value = self.drives[drive].activation
+            for (parent, attenuation), factor in zip(view.goal_parents[g], factors[g], strict=True):
+                value = max(value, attenuation * factor * acts[parent])
+            value = max(value, roots[g] * root)
+            if g in floors:
+                value = max(value, floors[g])
+            acts[g] = value
+        self._goals_view, self._goals_key, self._goals_walked = view, key, acts.copy()
+        return acts
+
     def _cnode_activations(self, classes: np.ndarray, goals: np.ndarray) -> np.ndarray:
         view = self.view
         if not view.cnodes:
@@ -344,16 +407,23 @@ class Agent:
         self.refresh_view()
         goals = self.goal_activations()
         self._needed = self._needed_classes(goals)
+        if self.values is not None:  # what the gates read stays read (one forward, not two)
+            self._needed |= self._gate_mask[: len(self._needed)]
         classes = self.class_activations(self._needed)
         cnodes = self._cnode_activations(classes, goals)
         self._goals, self._cnodes = goals, cnodes  # the iteration's "before" activations
+        chosen = None if self.values is None else self.values.exploiting(self, goals, classes)
+        self.exploited = chosen is not None
         domain = np.zeros(len(self.domain))
         if cnodes.size:
-            np.maximum.at(domain, self.view.cnode_policy, cnodes)
+            if chosen is None:
+                np.maximum.at(domain, self.view.cnode_policy, cnodes)
+            else:  # a mission's C-Node covers the state: the mission's C-Nodes choose
+                np.maximum.at(domain, self.view.cnode_policy[chosen], cnodes[chosen])
         acts = {name: float(domain[i]) for i, name in enumerate(self.domain)}
         for name, policy in self.internal.items():
             if policy.enabled:
-                acts[name] = policy.activation(self)
+                acts[name] = policy.activation(self) if chosen is None else 0.0
         return acts
 
     def select_policy(self, acts: dict[str, float]) -> str:
@@ -425,6 +495,8 @@ class Agent:
                 needed = np.pad(needed, (0, len(self.bank) - len(needed)))
             step.classes_after = self.class_activations(needed)
             learn(self, step, outcome)
+            if self.values is not None:
+                self.values.observe(self, step)
             terminal = outcome.terminal
             self._truncated = outcome.truncated
         else:
@@ -452,6 +524,8 @@ class Agent:
                 break
             if self._truncated:
                 break
+        if self.values is not None:
+            self.values.end_trial(self)
         return TrialRecord(self.trial, self.phase, iterations, success, optimum)
 
     def run(
@@ -498,6 +572,7 @@ class Agent:
             "trial": self.trial,
             "agent_rng": self.rng.bit_generator.state,
             "internal": {name: p.state_dict() for name, p in self.internal.items()},
+            "value": None if self.values is None else self.values.state_dict(),
             "counts": dict(self._counts),
             "world": self.world.state_dict(),
             "perception": list(self.world.perception_names),
@@ -512,6 +587,8 @@ class Agent:
         self.rng.bit_generator.state = state["agent_rng"]
         for name, policy in self.internal.items():
             policy.load_state_dict(state["internal"][name])
+        if self.values is not None and state.get("value") is not None:
+            self.values.load_state_dict(state["value"])
         self._counts = {k: int(v) for k, v in state["counts"].items()}
         self.world.load_state_dict(state["world"])
 
@@ -527,6 +604,8 @@ class Agent:
         self.iteration = int(iteration)
         for policy in self.internal.values():
             policy.adopt(self)
+        if self.values is not None:
+            self.values.adopt(self)
 
     def finish(self) -> None:
         """Write every perceptual class's current confidence into the memory, as one batch."""
@@ -539,3 +618,5 @@ class Agent:
                     self.ltm.set_confidence(iri, float(confidence[view.goal_class[g]]))
             for p, iri in enumerate(view.pnodes):
                 self.ltm.set_confidence(iri, float(confidence[view.pnode_class[p]]))
+            if self.values is not None:
+                self.values.write(self)

@@ -65,6 +65,10 @@ class EffectRule:
         """The effect is already there (the value is at its top)."""
         return value >= 1.0 - (self.tolerance or 0.0)
 
+    def present_all(self, values: np.ndarray) -> np.ndarray:
+        """Element-wise :meth:`present`."""
+        return np.asarray(values >= 1.0 - (self.tolerance or 0.0))
+
     def jumped(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """Element-wise: the value rose by ``jump`` (``math.isclose``, or within the
         tolerance)."""

@@ -52,6 +52,8 @@ class Step:
     executed: str
     after: np.ndarray = field(default_factory=lambda: np.zeros(0))
     classes_after: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    drive_rewards: dict[str, bool] = field(default_factory=dict)
+    """Which mission drives the step rewarded (set by :func:`learn`)."""
 
 
 def learn(agent: Agent, step: Step, outcome: StepOutcome) -> None:
@@ -61,6 +63,7 @@ def learn(agent: Agent, step: Step, outcome: StepOutcome) -> None:
     for policy in agent.internal.values():
         policy.observe(agent, step)
     drive_rewards = {m: d.observe(agent.drive_input(m, outcome)) for m, d in agent.drives.items()}
+    step.drive_rewards = drive_rewards
     changed = bool(np.any(step.after != step.before))
     rewarded: list[int] = []
     for g in map(int, np.flatnonzero(step.goals_before > cfg.activation_threshold)):

@@ -293,6 +293,54 @@ class NodeWriters(MemoryBase):
             structural=False,
         )
 
+    def set_value(self, node: URIRef, *, value: float, evidence: float) -> None:
+        """Record what a goal or sub-goal link brings the goal above it (its value, in
+        [0, 1]) and the evidence behind it: the discounted trials that reached it."""
+        self._write(
+            add=[
+                (node, EMDB.value, min(1.0, max(0.0, float(value)))),
+                (node, EMDB.valueEvidence, max(0.0, float(evidence))),
+            ],
+            remove=[(node, EMDB.value, None), (node, EMDB.valueEvidence, None)],
+            structural=False,
+        )
+
+    def retirement_iri(self, subject: URIRef, ordinal: int) -> URIRef:
+        """The stable IRI of the ``ordinal``-th retirement (from 1) of a goal or link."""
+        return self.iri("retirement", f"{local(subject)}--{int(ordinal)}")
+
+    def add_retirement(
+        self,
+        subject: URIRef,
+        *,
+        ordinal: int,
+        value: float,
+        evidence: float,
+        iteration: int,
+        trial: int,
+    ) -> URIRef:
+        """Record that a goal or link was retired (an ``emdb:Retirement``): it carries no
+        activation from now on, and stays in the memory with the value and evidence that
+        retired it. Nothing is removed."""
+        node = self.retirement_iri(subject, ordinal)
+        self._write(
+            [
+                (node, RDF_TYPE, EMDB.Retirement),
+                (node, EMDB.retires, subject),
+                (node, EMDB.value, min(1.0, max(0.0, float(value)))),
+                (node, EMDB.valueEvidence, max(0.0, float(evidence))),
+                (node, EMDB.createdAtIteration, int(iteration)),
+                (node, EMDB.createdAtTrial, int(trial)),
+            ],
+            structural=False,
+        )
+        return node
+
+    def end_retirement(self, subject: URIRef, *, ordinal: int, trial: int) -> None:
+        """Record that a retired goal or link returned (its value climbed back) at ``trial``."""
+        node = self.retirement_iri(subject, ordinal)
+        self._write(add=[(node, EMDB.restoredAtTrial, int(trial))], structural=False)
+
     def containment_iri(self, subset: URIRef, superset: URIRef) -> URIRef:
         """The stable IRI of the estimate that ``subset`` lies inside ``superset``."""
         return self.iri("containment", f"{local(subset)}--in--{local(superset)}")

@@ -48,6 +48,7 @@ class EMDB(DefinedNamespace):
     Containment: URIRef
     Origin: URIRef
     DiscardReason: URIRef
+    Retirement: URIRef
 
     # origins
     Innate: URIRef
@@ -93,6 +94,11 @@ class EMDB(DefinedNamespace):
     classIndex: URIRef
     weight: URIRef
 
+    # value (the lifelong method)
+    value: URIRef
+    valueEvidence: URIRef
+    retires: URIRef
+    restoredAtTrial: URIRef
     # containment
     subset: URIRef
     superset: URIRef

@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from emdb_kg.config import preset
+from emdb_kg.config import ABLATIONS, preset
 from emdb_kg.errors import ConfigError, InputError
 from emdb_kg.loop.world import World
 from emdb_kg.runs.checkpoint import checkpoint_folders
@@ -76,7 +76,7 @@ __all__ = [
     "summarize",
 ]
 
-EMDB_METHODS = ("combined", "top-down")
+EMDB_METHODS = ("combined", "top-down", "lifelong", *ABLATIONS)
 PEER_METHODS = ("ppo", "dqn")
 METHODS = (*EMDB_METHODS, *PEER_METHODS, "random")
 SUCCESS_TARGET = 0.95
@@ -580,6 +580,7 @@ def plot_curves(series: Sequence[RunSeries], path: Path, *, config: BenchmarkCon
     colours = {
         "combined": "#54a24b",
         "top-down": "#e45756",
+        "lifelong": "#b279a2",
         "ppo": "#4c78a8",
         "dqn": "#f58518",
         "random": "#9d9d9d",

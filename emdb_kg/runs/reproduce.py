@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from emdb_kg.config import ABLATIONS
 from emdb_kg.errors import ConfigError
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.runs.experiments import run_one, write_run
@@ -37,7 +38,7 @@ from emdb_kg.runs.pool import run_tasks
 
 __all__ = ["METHOD_ORDER", "RunSummary", "reproduce", "stable_trial", "summarise", "table2"]
 
-METHOD_ORDER = ("baseline", "top-down", "combined")
+METHOD_ORDER = ("baseline", "top-down", "combined", "lifelong")
 SMOOTHING = 15
 """Trials in the moving average of Figure 4 and of ``stable_trial``."""
 
@@ -201,9 +202,10 @@ def reproduce(
 
     if runs < 1 or trials < 1:
         raise ConfigError("runs and trials must be at least 1")
-    unknown = [m for m in methods if m not in METHOD_ORDER]
+    known = (*METHOD_ORDER, *ABLATIONS)
+    unknown = [m for m in methods if m not in known]
     if unknown:
-        raise ConfigError(f"unknown method {unknown[0]!r}; choose from {', '.join(METHOD_ORDER)}")
+        raise ConfigError(f"unknown method {unknown[0]!r}; choose from {', '.join(known)}")
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     workers = workers if workers is not None else max(1, min(os.cpu_count() or 1, 2))

@@ -1,0 +1,591 @@
+"""Goals and sub-goal links valued by what they bring the mission (the ``lifelong`` method).
+
+The paper's loop gives a goal the activation of its drive and of the goals above
+it, and never asks what reaching it brings them; so intrinsic goals and links
+that do not pay keep pulling, and a long run gets worse. This module is the one
+place that values them, from the agent's own trials, and that the agent consults
+where activations flow (``Agent.goal_activations`` and ``Agent.policy_activations``).
+Each mechanism has a switch of its own in :class:`ValueConfig`, so that each can be
+measured alone; the paper's presets have all of them off.
+
+**Value** (``links``). For a sub-goal link c -> u, over the trials in which c was
+reached (rewarded): how often u's reward came at or after c's first reach, against
+how often u's reward came in any trial (:func:`link_value`, the lift of u given c):
+
+    p1 = (k1 + 1) / (n1 + 2)        p = (k1 + k0 + 1) / (n1 + n0 + 2)
+    value = min(1, p1 / p) * k1 / (k1 + 1)
+
+shrunk towards the link's prior (1 for a link made in this task, 0 for one carried
+from another) by ``prior_trials`` trials of evidence. A sub-goal after which u comes
+at least as often as it comes at all is worth its full share; one after which u comes
+seldom, or never, is worth little; the second factor asks that u did follow c at all.
+(A contrast with the trials that did not reach c would call each of two alternative
+routes worthless, since u comes by the other; the lift does not.) The counts are
+discounted by ``decay`` at every trial, so the value follows a task that changes. A
+goal's value is the same estimate against the rewards of the pursued missions (the
+mission is the root); a mission goal's value is 1. Activation flows through a link at
+attenuation x value x the upstream goal's activation. A link or goal whose value stays
+below ``retire_below`` over ``min_evidence`` trials of reaching it is *retired*: it
+carries no activation (a retired goal gets none at all). It is recorded in the graph
+with its evidence (``emdb:Retirement``), never deleted, and returns when its value
+climbs over ``restore_above`` on the evidence that still comes in (a goal is still
+reached now and then, by novelty or on the way to others). A goal whose reward cannot
+come from the current state (an effect already present; a top-down goal whose P-Node
+is already active, so its activation cannot rise by the delta) is *satisfied*: it
+brings nothing now, so it takes no activation and passes none to its sub-goals
+(``satisfied``).
+
+**Fading** (``fade``). The floor external effectance puts under an unlearned effect
+goal is scaled by the goal's measured learning progress: the change of its class's
+confidence over the last ``progress_window`` trials, over ``progress_scale`` (at most
+1). A goal whose confidence no longer moves, because it is reached reliably or can
+never be learned, stops competing on its own account (what its links bring stays).
+
+**Exploitation** (``exploit``). Where a mission goal's C-Node covers the state (its
+P-Node's activation is above ``cover_threshold``), the world policies are chosen from
+the mission's C-Nodes alone: no intrinsic goal, internal policy or novelty competes.
+The agent still explores there with the probability 1 - c, c the confidence of the
+covering C-Node's P-Node: a schedule measured, not set, that falls as the P-Node
+proves itself.
+
+**Transfer.** A memory carried into a new task keeps its nodes, but its values are
+estimated again from the new task's trials: the evidence starts empty and the carried
+links start at a prior of 0, so a carried mission whose meaning changed pulls through
+none of its old links until they prove themselves in the new task.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from rdflib import URIRef
+
+from emdb_kg.errors import ConfigError
+from emdb_kg.loop.compiled import MemoryView
+
+if TYPE_CHECKING:
+    from emdb_kg.loop.agent import Agent
+    from emdb_kg.loop.learning import Step
+
+__all__ = ["GoalValues", "ValueConfig", "link_value"]
+
+
+@dataclass(frozen=True)
+class ValueConfig:
+    """The ``lifelong`` method's mechanisms and constants (one setting for every world)."""
+
+    links: bool = False
+    """Value every goal and link from the trials; links carry activation by their value;
+    what stays worthless is retired."""
+    satisfied: bool = False
+    """A goal whose reward cannot come from the current state takes no activation."""
+    fade: bool = False
+    """Scale an effect goal's exploration floor by its measured learning progress."""
+    exploit: bool = False
+    """Where a mission's C-Node covers the state, choose from the mission's C-Nodes
+    (but for a measured share of exploration)."""
+    decay: float = 0.98
+    """Every trial, the evidence so far counts this much (about 50 trials of memory)."""
+    prior_trials: float = 2.0
+    """The prior value counts as this many trials of evidence."""
+    min_evidence: float = 10.0
+    """A link or goal is retired only after this much (discounted) evidence."""
+    retire_below: float = 0.1
+    """Retire a link or goal whose value falls below this."""
+    restore_above: float = 0.2
+    """A retired link or goal returns once its value climbs above this."""
+    progress_window: int = 20
+    """Learning progress: the confidence's change over this many trials."""
+    progress_scale: float = 0.05
+    """A change of this much over the window keeps the full floor."""
+    cover_threshold: float = 0.5
+    """A mission C-Node covers the state when its P-Node's activation is above this."""
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.decay <= 1.0:
+            raise ConfigError(f"value decay must lie in (0, 1], not {self.decay}")
+        if self.retire_below > self.restore_above:
+            raise ConfigError("retire_below must not exceed restore_above")
+        if self.progress_window < 1 or self.progress_scale <= 0.0:
+            raise ConfigError("progress_window must be >= 1 and progress_scale > 0")
+
+    @property
+    def any(self) -> bool:
+        """Whether any mechanism is on."""
+        return self.links or self.satisfied or self.fade or self.exploit
+
+
+def link_value(
+    n1: np.ndarray | float,
+    k1: np.ndarray | float,
+    n0: np.ndarray | float,
+    k0: np.ndarray | float,
+    prior: np.ndarray | float,
+    prior_trials: float,
+) -> np.ndarray:
+    """What reaching a sub-goal brings its upstream goal, in [0, 1] (module docstring).
+
+    ``n1`` trials reached the sub-goal, ``k1`` of them saw the upstream reward at or
+    after its first reach; ``n0`` trials did not reach it, ``k0`` of them saw the
+    upstream reward anyway. ``prior`` is the value before any evidence.
+    """
+    n1, k1, n0, k0 = (np.asarray(a, dtype=np.float64) for a in (n1, k1, n0, k0))
+    p1 = (k1 + 1.0) / (n1 + 2.0)
+    p = (k1 + k0 + 1.0) / (n1 + n0 + 2.0)
+    estimate = np.minimum(1.0, p1 / p) * (k1 / (k1 + 1.0))
+    return np.asarray((n1 * estimate + prior_trials * np.asarray(prior)) / (n1 + prior_trials))
+
+
+class _Evidence:
+    """Discounted counts (n1, k1, n0, k0) and a prior per keyed item, in growing arrays."""
+
+    def __init__(self) -> None:
+        self.keys: list[str] = []
+        self.index: dict[str, int] = {}
+        self.counts = np.zeros((0, 4))
+        self.prior = np.zeros(0)
+        self.retired = np.zeros(0, dtype=bool)
+
+    def positions(self, keys: list[str], prior: float) -> np.ndarray:
+        """The rows of ``keys``, new ones added with ``prior``."""
+        new = [k for k in keys if k not in self.index]
+        if new:
+            for key in new:
+                self.index[key] = len(self.keys)
+                self.keys.append(key)
+            self.counts = np.vstack([self.counts, np.zeros((len(new), 4))])
+            self.prior = np.concatenate([self.prior, np.full(len(new), prior)])
+            self.retired = np.concatenate([self.retired, np.zeros(len(new), dtype=bool)])
+        return np.array([self.index[k] for k in keys], dtype=np.int64)
+
+    def add(
+        self, rows: np.ndarray, reached: np.ndarray, followed: np.ndarray, upstream: np.ndarray
+    ) -> None:
+        """One trial's evidence for ``rows``: whether each was reached, whether its upstream
+        reward followed the first reach, whether the upstream reward came at all."""
+        np.add.at(
+            self.counts,
+            rows,
+            np.stack([reached, reached & followed, ~reached, ~reached & upstream], axis=1).astype(
+                np.float64
+            ),
+        )
+
+    def values(self, prior_trials: float) -> np.ndarray:
+        """Every row's value (:func:`link_value`)."""
+        n1, k1, n0, k0 = self.counts.T
+        return link_value(n1, k1, n0, k0, self.prior, prior_trials)
+
+    def state(self) -> dict[str, Any]:
+        return {
+            "keys": list(self.keys),
+            "counts": self.counts.tolist(),
+            "prior": self.prior.tolist(),
+            "retired": self.retired.tolist(),
+        }
+
+    def restore(self, state: dict[str, Any]) -> None:
+        self.keys = [str(k) for k in state["keys"]]
+        self.index = {k: i for i, k in enumerate(self.keys)}
+        self.counts = np.array(state["counts"], dtype=np.float64).reshape(-1, 4)
+        self.prior = np.array(state["prior"], dtype=np.float64)
+        self.retired = np.array(state["retired"], dtype=bool)
+
+
+@dataclass
+class _Layout:
+    """The value module's arrays for one compiled view."""
+
+    view: MemoryView
+    link_child: np.ndarray
+    link_parent: np.ndarray
+    link_rows: np.ndarray
+    goal_rows: np.ndarray
+    mission_goal: np.ndarray
+    topdown: np.ndarray
+    """(G,) bool: the goals rewarded by their P-Node's rise."""
+    topdown_class: np.ndarray
+    effect_goal: np.ndarray
+    effect_dim: np.ndarray
+
+
+def _link_key(child: URIRef, parent: URIRef) -> str:
+    return f"{child} {parent}"
+
+
+class GoalValues:
+    """The lifelong method's values, retirements, fading and exploitation (module docstring).
+
+    The agent calls :meth:`gates` and :meth:`link_factors` in its goal walk,
+    :meth:`floor_scale` on the effect floors, :meth:`exploiting` when it chooses, and
+    :meth:`observe` after each step and :meth:`end_trial` after each trial.
+    """
+
+    def __init__(self, config: ValueConfig, missions: list[str]) -> None:
+        self.config = config
+        self.missions = list(missions)
+        self.links = _Evidence()
+        self.goals = _Evidence()
+        self.version = 0
+        """Changes whenever a factor, a retirement or a floor scale changed."""
+        self._layout: _Layout | None = None
+        self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
+        self._roots: tuple[tuple[int, int], np.ndarray] | None = None
+        self._link_values = np.zeros(0)
+        self._goal_values = np.zeros(0)
+        self._fade: dict[str, float] = {}
+        self._history: dict[str, list[float]] = {}
+        self._first: dict[int, int] = {}
+        self._last: dict[int, int] = {}
+        self._mission_last: dict[str, int] = {}
+        self._step = 0
+        self._carried_prior = 1.0
+        self.retirements: list[dict[str, Any]] = []
+
+    # ------------------------------------------------------------ layout
+
+    def layout(self, agent: Agent) -> _Layout:
+        """The arrays of the agent's current view (rebuilt when the view is new)."""
+        view = agent.view
+        if self._layout is not None and self._layout.view is view:
+            return self._layout
+        children: list[int] = []
+        parents: list[int] = []
+        for child, ups in enumerate(view.goal_parents):
+            for parent, _ in ups:
+                children.append(child)
+                parents.append(parent)
+        link_keys = [
+            _link_key(view.goals[c], view.goals[p]) for c, p in zip(children, parents, strict=True)
+        ]
+        goal_keys = [str(g) for g in view.goals]
+        topdown = np.array([p is not None for p in view.goal_derived], dtype=bool)
+        effect = [(g, d) for g, d in view.effect_goals]
+        old = self._layout
+        layout = _Layout(
+            view=view,
+            link_child=np.array(children, dtype=np.int64),
+            link_parent=np.array(parents, dtype=np.int64),
+            link_rows=self.links.positions(link_keys, self._carried_prior),
+            goal_rows=self.goals.positions(goal_keys, self._carried_prior),
+            mission_goal=np.array([d is not None for d in view.goal_drive], dtype=bool),
+            topdown=topdown,
+            topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
+            effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
+            effect_dim=np.array([d for _, d in effect], dtype=np.int64),
+        )
+        if old is not None:  # this trial's reaches move to the new positions
+            moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
+            self._first = {view.goal_pos[URIRef(k)]: s for k, s in moved.items()}
+            moved = {str(old.view.goals[g]): s for g, s in self._last.items()}
+            self._last = {view.goal_pos[URIRef(k)]: s for k, s in moved.items()}
+        self._layout = layout
+        self._refresh_values()
+        return layout
+
+    def _refresh_values(self) -> None:
+        cfg = self.config
+        self._link_values = self.links.values(cfg.prior_trials)
+        self._goal_values = self.goals.values(cfg.prior_trials)
+        self.version += 1
+
+    # ------------------------------------------------------------ what the walk reads
+
+    def link_factors(self, agent: Agent) -> list[list[float]]:
+        """Per goal, per upstream link (in ``view.goal_parents`` order): the share of the
+        upstream activation the link carries (its value; 0 once retired)."""
+        layout = self.layout(agent)
+        if self._factors is not None and self._factors[0] == (id(layout), self.version):
+            return self._factors[1]
+        view = layout.view
+        factors: list[list[float]] = [[] for _ in view.goals]
+        self._factors = ((id(layout), self.version), factors)
+        if not self.config.links:
+            for g, ups in enumerate(view.goal_parents):
+                factors[g] = [1.0] * len(ups)
+            return factors
+        values = np.where(
+            self.links.retired[layout.link_rows], 0.0, self._link_values[layout.link_rows]
+        )
+        for child, value in zip(layout.link_child.tolist(), values.tolist(), strict=True):
+            factors[child].append(value)
+        return factors
+
+    def root_factors(self, agent: Agent) -> np.ndarray:
+        """(G,) the share of the missions' activation each goal takes straight from the root.
+
+        The mission is the root of every value: a goal that serves the missions (its value
+        against their rewards, earned from a prior of 0) but that no open link connects to
+        anything above it (it has none, or all of them are retired) is fed by the missions
+        at the cascade's attenuation times that value, as if linked to them. Mission goals,
+        retired goals and goals with an open link take nothing here."""
+        layout = self.layout(agent)
+        if self._roots is not None and self._roots[0] == (id(layout), self.version):
+            return self._roots[1]
+        n = len(layout.view.goals)
+        roots = np.zeros(n)
+        if self.config.links and n:
+            n1, k1, n0, k0 = self.goals.counts[layout.goal_rows].T
+            roots = link_value(n1, k1, n0, k0, 0.0, self.config.prior_trials)
+            open_links = ~self.links.retired[layout.link_rows]
+            linked = np.zeros(n, dtype=bool)
+            linked[layout.link_child[open_links]] = True
+            closed = linked | layout.mission_goal | self.goals.retired[layout.goal_rows]
+            roots = np.where(closed, 0.0, roots)
+        self._roots = ((id(layout), self.version), roots)
+        return roots
+
+    def gates(self, agent: Agent, classes: np.ndarray) -> np.ndarray:
+        """(G,) bool: the goals that may take activation now (not retired, not satisfied).
+
+        ``classes``: the classes' activations in the current state (those of the
+        top-down goals' P-Nodes at least)."""
+        layout = self.layout(agent)
+        open_ = np.ones(len(layout.view.goals), dtype=bool)
+        if self.config.links:
+            open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
+        if self.config.satisfied and open_.size:
+            rule = agent.effect_rule
+            if layout.effect_goal.size:
+                present = rule.present_all(agent.state[layout.effect_dim])
+                open_[layout.effect_goal[present]] = False
+            if layout.topdown.any():
+                delta = agent.topdown_delta
+                risen = classes[layout.topdown_class] >= 1.0 - delta
+                open_[np.flatnonzero(layout.topdown)[risen]] = False
+        return open_
+
+    def needed_classes(self, agent: Agent) -> np.ndarray:
+        """The classes the gates read (the top-down goals' P-Nodes' classes)."""
+        layout = self.layout(agent)
+        if not self.config.satisfied and not self.config.links:
+            return np.zeros(0, dtype=np.int64)
+        return layout.topdown_class
+
+    def floor_scale(self, agent: Agent, g: int) -> float:
+        """The share of its exploration floor goal ``g`` keeps (1 without fading)."""
+        if not self.config.fade:
+            return 1.0
+        return self._fade.get(str(agent.view.goals[g]), 1.0)
+
+    def exploiting(self, agent: Agent, goals: np.ndarray, classes: np.ndarray) -> np.ndarray | None:
+        """(C,) bool: the C-Nodes to choose from when a mission's C-Node covers the state
+        and the agent does not explore this time (None: choose as the paper does).
+        ``goals`` and ``classes``: the iteration's activations."""
+        if not self.config.exploit:
+            return None
+        view = agent.view
+        if not view.cnodes:
+            return None
+        layout = self.layout(agent)
+        mission = layout.mission_goal[view.cnode_goal]
+        mission &= goals[view.cnode_goal] > agent.config.activation_threshold
+        if not mission.any():
+            return None
+        pnode_act = classes[view.pnode_class[view.cnode_pnode]]
+        covering = mission & (pnode_act > self.config.cover_threshold)
+        if not covering.any():
+            return None
+        confidence = agent.bank.confidence()[view.pnode_class[view.cnode_pnode]]
+        best = float(np.max(np.where(covering, confidence, 0.0)))
+        if agent.rng.random() < 1.0 - best:
+            return None  # explore: the measured share of the time
+        return mission
+
+    # ------------------------------------------------------------ evidence
+
+    def observe(self, agent: Agent, step: Step) -> None:
+        """Record which goals (and missions) the step rewarded, for this trial's evidence."""
+        if not self.config.links:
+            return
+        layout = self.layout(agent)
+        missions = [m for m, rewarded in step.drive_rewards.items() if rewarded]
+        self.reached(_reached(agent, layout, step).tolist(), missions)
+
+    def reached(self, goals: list[int], missions: list[str]) -> None:
+        """One more step of the trial, which rewarded ``goals`` (positions in the current
+        view) and the drives of ``missions``."""
+        self._step += 1
+        for g in goals:
+            self._first.setdefault(g, self._step)
+            self._last[g] = self._step
+        for mission in missions:
+            self._mission_last[mission] = self._step
+
+    def end_trial(self, agent: Agent) -> None:
+        """Add the trial's evidence, decay the old, re-value, retire and restore; measure
+        the learning progress of every goal with a class of its own."""
+        cfg = self.config
+        layout = self.layout(agent)
+        view = layout.view
+        if cfg.links:
+            n = len(view.goals)
+            first = np.full(n, np.inf)
+            last = np.full(n, -np.inf)
+            for g, s in self._first.items():
+                first[g] = s
+            for g, s in self._last.items():
+                last[g] = s
+            self.links.counts *= cfg.decay
+            self.goals.counts *= cfg.decay
+            child, parent = layout.link_child, layout.link_parent
+            reached = np.isfinite(first[child])
+            self.links.add(
+                layout.link_rows, reached, last[parent] >= first[child], np.isfinite(last[parent])
+            )
+            missions = [self._mission_last.get(m, -math.inf) for m in self.missions]
+            mission_last = max(missions, default=-math.inf)
+            reached_g = np.isfinite(first)
+            self.goals.add(
+                layout.goal_rows,
+                reached_g,
+                mission_last >= first,
+                np.full(n, np.isfinite(mission_last)),
+            )
+            self._refresh_values()
+            self._retire(agent, layout)
+        if cfg.fade:
+            self._measure_progress(agent)
+            self.version += 1
+        self._first, self._last, self._mission_last, self._step = {}, {}, {}, 0
+
+    def _retire(self, agent: Agent, layout: _Layout) -> None:
+        """Retire what stays worthless over enough evidence; restore what climbs back."""
+        cfg = self.config
+        view = layout.view
+        for evidence, values, rows, what in (
+            (self.links, self._link_values, layout.link_rows, "link"),
+            (self.goals, self._goal_values, layout.goal_rows, "goal"),
+        ):
+            n1 = evidence.counts[rows, 0]
+            value = values[rows]
+            retire = ~evidence.retired[rows] & (n1 >= cfg.min_evidence) & (value < cfg.retire_below)
+            if what == "goal":
+                retire &= ~layout.mission_goal
+            restore = evidence.retired[rows] & (value > cfg.restore_above)
+            for i in np.flatnonzero(retire | restore).tolist():
+                row = int(rows[i])
+                evidence.retired[row] = bool(retire[i])
+                if what == "link":
+                    subject = agent.ltm.link_iri(
+                        view.goals[int(layout.link_child[i])],
+                        view.goals[int(layout.link_parent[i])],
+                    )
+                else:
+                    subject = view.goals[i]
+                ordinal = sum(
+                    1 for r in self.retirements if r["subject"] == str(subject) and r["retired"]
+                )
+                worth, seen = float(value[i]), float(n1[i])
+                self.retirements.append(
+                    {
+                        "subject": str(subject),
+                        "retired": bool(retire[i]),
+                        "value": worth,
+                        "evidence": seen,
+                        "trial": agent.trial,
+                        "iteration": agent.iteration,
+                    }
+                )
+                if retire[i]:
+                    agent.ltm.add_retirement(
+                        subject,
+                        ordinal=ordinal + 1,
+                        value=worth,
+                        evidence=seen,
+                        iteration=agent.iteration,
+                        trial=agent.trial,
+                    )
+                else:
+                    agent.ltm.end_retirement(subject, ordinal=ordinal, trial=agent.trial)
+
+    def _measure_progress(self, agent: Agent) -> None:
+        """Every effect goal's floor scale: its confidence's change over the window."""
+        cfg = self.config
+        view = agent.view
+        confidence = agent.bank.confidence()
+        for g, _ in view.effect_goals:
+            key = str(view.goals[g])
+            history = self._history.setdefault(key, [])
+            history.append(float(confidence[view.goal_class[g]]))
+            if len(history) > cfg.progress_window + 1:
+                del history[0]
+            if len(history) <= cfg.progress_window:
+                self._fade[key] = 1.0
+            else:
+                progress = abs(history[-1] - history[0])
+                self._fade[key] = min(1.0, progress / cfg.progress_scale)
+
+    # ------------------------------------------------------------ what the graph keeps
+
+    def write(self, agent: Agent) -> None:
+        """Write every link's and goal's value and evidence into the memory."""
+        if not self.config.links:
+            return
+        layout = self.layout(agent)
+        view = layout.view
+        ltm = agent.ltm
+        for i, row in enumerate(layout.link_rows.tolist()):
+            link = ltm.link_iri(
+                view.goals[int(layout.link_child[i])], view.goals[int(layout.link_parent[i])]
+            )
+            ltm.set_value(
+                link, value=float(self._link_values[row]), evidence=float(self.links.counts[row, 0])
+            )
+        for g, row in enumerate(layout.goal_rows.tolist()):
+            mission = bool(layout.mission_goal[g])
+            ltm.set_value(
+                view.goals[g],
+                value=1.0 if mission else float(self._goal_values[row]),
+                evidence=float(self.goals.counts[row, 0]),
+            )
+
+    def adopt(self, agent: Agent) -> None:
+        """A carried memory: its values are estimated again in the new task; its links start
+        at a prior of 0 (links made from now on start at 1)."""
+        self._carried_prior = 0.0
+        self._layout = None
+        self.layout(agent)
+        self._carried_prior = 1.0
+        self._layout = None
+
+    def state_dict(self) -> dict[str, Any]:
+        """JSON-ready state, taken between trials."""
+        return {
+            "links": self.links.state(),
+            "goals": self.goals.state(),
+            "history": {k: list(v) for k, v in self._history.items()},
+            "fade": dict(self._fade),
+            "retirements": list(self.retirements),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`state_dict`."""
+        self.links.restore(state["links"])
+        self.goals.restore(state["goals"])
+        self._history = {str(k): [float(x) for x in v] for k, v in state["history"].items()}
+        self._fade = {str(k): float(v) for k, v in state["fade"].items()}
+        self.retirements = list(state["retirements"])
+        self._layout = None
+
+
+def _reached(agent: Agent, layout: _Layout, step: Step) -> np.ndarray:
+    """The positions of the goals the step rewarded, by the rule of each goal's kind."""
+    view = layout.view
+    hit = np.zeros(len(view.goals), dtype=bool)
+    for g, drive in enumerate(view.goal_drive):
+        if drive is not None and step.drive_rewards.get(drive, False):
+            hit[g] = True
+    if layout.effect_goal.size:
+        before, after = step.before[layout.effect_dim], step.after[layout.effect_dim]
+        rule = agent.effect_rule
+        present = rule.present_all(before)
+        hit[layout.effect_goal] |= ~present & rule.jumped(before, after)
+    if layout.topdown.any():
+        k = layout.topdown_class
+        rise = step.classes_after[k] - step.classes_before[k]
+        hit[np.flatnonzero(layout.topdown)] |= rise > agent.topdown_delta
+    return np.flatnonzero(hit)

@@ -1,0 +1,245 @@
+"""The lifelong method's values: links valued from the trials, retirement, fading, exploitation.
+
+The rules of :mod:`emdb_kg.loop.value` are pinned on an agent whose memory is built by
+hand (a parent goal, a top-down sub-goal under it) and whose trials are told to the value
+module step by step, so that each rule is checked on the histories that define it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rdflib import URIRef
+
+from emdb_kg.config import ABLATIONS, METHODS, PAPER_METHODS, preset
+from emdb_kg.loop.agent import Agent
+from emdb_kg.loop.value import GoalValues, ValueConfig, link_value
+from emdb_kg.memory.vocab import EMDB
+from emdb_kg.runs.experiments import run_one
+from tests.helpers import fruit_shop_agent
+
+HAND = 7  # a fruit-shop perception that jumps by one (the left hand closing on a fruit)
+
+
+def _agent(**mechanisms: bool) -> tuple[Agent, GoalValues, int, int]:
+    """An agent with an effect goal (the parent) and a top-down sub-goal of it (the child)."""
+    config = preset("combined").replace(value=ValueConfig(**mechanisms))
+    agent = fruit_shop_agent(config, trials=100)
+    parent = agent.new_goal(
+        "hand closed", origin="environment-effect", own_class=True, effect_dimension=HAND
+    )
+    k = agent.bank.add_class()
+    pnode = agent.ltm.add_pnode("P1", class_index=k)
+    child = agent.new_goal("reach P1", origin="top-down", derived_from=pnode, chain_depth=1)
+    agent.ltm.add_subgoal_link(child, parent, origin="top-down", attenuation=0.7)
+    agent.refresh_view()
+    assert agent.values is not None
+    values = agent.values
+    values.layout(agent)
+    return agent, values, agent.view.goal_pos[parent], agent.view.goal_pos[child]
+
+
+def _trial(agent: Agent, values: GoalValues, steps: list[list[int]]) -> None:
+    """One trial whose steps rewarded the given goal positions, then the mission (so that
+    every goal serves the mission: only the link's own evidence is under test), its end."""
+    for goals in steps:
+        values.reached(goals, [])
+    values.reached([], ["classify"])
+    agent.trial += 1
+    values.end_trial(agent)
+
+
+def _link_factor(agent: Agent, values: GoalValues, child: int) -> float:
+    return values.link_factors(agent)[child][0]
+
+
+def _from_root(agent: Agent, values: GoalValues, goal: int) -> float:
+    """What the missions give a goal straight from the root (0 while it has an open link)."""
+    root = max(d.activation for d in agent.drives.values())
+    return float(0.7 * values.root_factors(agent)[goal] * root)
+
+
+@given(
+    st.integers(1, 5).flatmap(
+        lambda n: st.lists(st.integers(0, n), min_size=25, max_size=50).map(lambda b: (n, b))
+    )
+)
+@settings(max_examples=15, deadline=None)
+def test_a_link_whose_subgoal_never_precedes_the_upstream_reward_is_retired(
+    case: tuple[int, list[int]],
+) -> None:
+    """The child is reached in every trial; the parent, if at all, only before it: the
+    link ends retired, carries no activation, and stays in the memory with its record."""
+    steps, parent_steps = case
+    agent, values, parent, child = _agent(links=True)
+    for before in parent_steps:
+        trial = [[parent] if s < before else [] for s in range(steps)] + [[child]]
+        _trial(agent, values, trial)
+    row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
+    assert values.links.retired[row]
+    assert _link_factor(agent, values, child) == 0.0
+    acts = agent.goal_activations()
+    assert acts[parent] > 0.0  # the parent pulls (its exploration floor) ...
+    # ... and none of it reaches the child, which has only what the missions give it
+    assert acts[child] == pytest.approx(_from_root(agent, values, child))
+    link = agent.ltm.link_iri(agent.view.goals[child], agent.view.goals[parent])
+    assert agent.ltm.exists(link)  # never deleted
+    retirements = list(agent.ltm.graph.subjects(EMDB.retires, link))
+    assert len(retirements) == 1
+    assert agent.ltm.graph.value(retirements[0], EMDB.valueEvidence) is not None
+
+
+@given(st.lists(st.tuples(st.booleans(), st.booleans()), min_size=1, max_size=60))
+@settings(max_examples=25, deadline=None)
+def test_a_retired_link_never_carries_activation(trials: list[tuple[bool, bool]]) -> None:
+    """Whatever the history, a link's share is in [0, 1], and 0 once it is retired."""
+    agent, values, parent, child = _agent(links=True)
+    for child_reached, parent_after in trials:
+        steps = [[child] if child_reached else []]
+        if parent_after:
+            steps.append([parent])
+        _trial(agent, values, steps)
+        factor = _link_factor(agent, values, child)
+        assert 0.0 <= factor <= 1.0
+        row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
+        acts = agent.goal_activations()
+        assert not values.goals.retired.any()  # the mission follows every trial
+        if values.links.retired[row]:
+            assert factor == 0.0
+            assert acts[child] == pytest.approx(_from_root(agent, values, child))
+        else:
+            assert _from_root(agent, values, child) == 0.0
+            assert acts[child] == pytest.approx(0.7 * factor * acts[parent])
+
+
+def test_a_retired_link_returns_when_the_evidence_changes() -> None:
+    """Retired after 30 trials in which the parent never followed; restored once it does
+    follow again, with the end of the retirement in the graph."""
+    agent, values, parent, child = _agent(links=True)
+    for _ in range(30):
+        _trial(agent, values, [[parent], [child]])
+    row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
+    assert values.links.retired[row]
+    for _ in range(30):
+        _trial(agent, values, [[child], [parent]])
+    assert not values.links.retired[row]
+    assert _link_factor(agent, values, child) > 0.5
+    link = agent.ltm.link_iri(agent.view.goals[child], agent.view.goals[parent])
+    (record,) = agent.ltm.graph.subjects(EMDB.retires, link)
+    assert agent.ltm.graph.value(record, EMDB.restoredAtTrial) is not None
+    rows = [r for r in agent.ltm.query("goal_values").values() if r["kind"] == "link"]
+    assert rows == []  # values are written at the end of a run, not per trial
+    agent.finish()
+    (row_written,) = [r for r in agent.ltm.query("goal_values").values() if r["kind"] == "link"]
+    assert row_written["retired"] in (False, "false")
+    assert 0.5 < float(row_written["value"]) <= 1.0
+
+
+@given(st.floats(0, 100), st.floats(0, 1), st.floats(0, 100), st.floats(0, 1), st.floats(0, 1))
+def test_link_value_is_a_share_and_grows_with_what_follows(
+    n1: float, follow: float, n0: float, rate0: float, prior: float
+) -> None:
+    """A value lies in [0, 1]; an upstream reward that always followed, and never came
+    otherwise, is worth the most this evidence allows; with no evidence it is the prior."""
+    k1, k0 = n1 * follow, n0 * rate0
+    value = float(link_value(n1, k1, n0, k0, prior, 2.0))
+    assert 0.0 <= value <= 1.0
+    assert float(link_value(n1, n1, n0, 0.0, prior, 2.0)) >= value - 1e-12
+    assert float(link_value(0, 0, n0, k0, prior, 2.0)) == pytest.approx(prior)
+    if n1 >= 1:
+        assert float(link_value(n1, 0.0, n0, k0, 0.0, 2.0)) == 0.0  # never followed: nothing
+
+
+def test_a_satisfied_goal_takes_no_activation() -> None:
+    """An effect goal whose effect is already there, and the sub-goals under it, get none."""
+    agent, _, parent, child = _agent(satisfied=True)
+    agent.state = np.zeros_like(agent.state)
+    agent._perceived += 1
+    open_acts = agent.goal_activations()
+    assert open_acts[parent] > 0.0
+    held = agent.state.copy()
+    held[HAND] = 1.0
+    agent.state = held
+    agent._perceived += 1
+    acts = agent.goal_activations()
+    assert acts[parent] == 0.0 and acts[child] == 0.0
+
+
+def test_fading_removes_the_floor_of_a_goal_that_stopped_learning() -> None:
+    """An effect goal whose confidence does not move for a whole window loses its floor."""
+    agent, values, parent, _ = _agent(fade=True)
+    floors = agent.internal["external_effectance"].goal_floors(agent)
+    assert floors[parent] > 0.5
+    for _ in range(values.config.progress_window):
+        _trial(agent, values, [])
+        assert values.floor_scale(agent, parent) == 1.0  # a young goal keeps its floor
+    _trial(agent, values, [])
+    assert values.floor_scale(agent, parent) == 0.0
+    assert agent.goal_activations()[parent] == 0.0
+
+
+def test_exploiting_a_covering_mission_cnode_silences_the_rest() -> None:
+    """Where a confident mission C-Node covers the state, only the mission's C-Nodes choose
+    and the internal policies get nothing; where none covers it, the paper's choice holds."""
+    agent = fruit_shop_agent(
+        preset("combined").replace(value=ValueConfig(exploit=True)), trials=200
+    )
+    agent.run(120)
+    view = agent.view
+    missions = [c for c in range(len(view.cnodes)) if view.goal_drive[view.cnode_goal[c]]]
+    assert missions, "120 trials of the fruit shop make a mission C-Node"
+    exploited = explored = 0
+    for _ in range(40):
+        agent.start_trial()
+        for _ in range(5):
+            acts = agent.policy_activations()
+            if agent.exploited:
+                exploited += 1
+                assert all(acts[name] == 0.0 for name in agent.internal if name in acts)
+                now = agent.view
+                mission_policies = {
+                    agent.domain[int(now.cnode_policy[c])]
+                    for c in range(len(now.cnodes))
+                    if now.goal_drive[now.cnode_goal[c]]
+                }
+                assert {n for n in agent.domain if acts[n] > 0.0} <= mission_policies
+            else:
+                explored += 1
+            agent.iterate()
+    assert exploited > 0 and explored > 0
+
+
+def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> None:
+    """The paper's methods run as they did; lifelong is combined with every mechanism on,
+    and each ablation is combined with exactly one."""
+    for name in PAPER_METHODS:
+        assert not preset(name).value.any
+        assert fruit_shop_agent(preset(name), trials=1).values is None
+    lifelong = METHODS["lifelong"]
+    assert lifelong.replace(name="combined", value=ValueConfig()) == preset("combined")
+    assert lifelong.value.links and lifelong.value.satisfied
+    assert lifelong.value.fade and lifelong.value.exploit
+    for name, config in ABLATIONS.items():
+        switches = [
+            config.value.links,
+            config.value.satisfied,
+            config.value.fade,
+            config.value.exploit,
+        ]
+        assert sum(switches) == 1, name
+
+
+def test_a_lifelong_run_writes_values_that_validate_and_resumes_identically(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A short lifelong run: its memory holds a value for every goal and link, conforms to
+    the shapes, and the same seed gives the same series."""
+    first = run_one(preset("lifelong"), 3, trials=40)
+    again = run_one(preset("lifelong"), 3, trials=40)
+    assert [r.iterations for r in first.trials] == [r.iterations for r in again.trials]
+    rows = first.memory.query("goal_values").values()
+    goals = first.memory.query("goals").values()
+    assert {r["goal"] for r in rows if r["kind"] == "goal"} == {g["goal"] for g in goals}
+    assert all(0.0 <= float(r["value"]) <= 1.0 for r in rows)
+    assert first.memory.validate().conforms
+    assert isinstance(URIRef(rows[0]["item"]), URIRef)
