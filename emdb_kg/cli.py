@@ -25,6 +25,7 @@ from emdb_kg import __version__
 from emdb_kg.errors import ConfigError, EmdbError, InputError, QueryError
 from emdb_kg.memory import BACKENDS, LongTermMemory, QueryResult
 from emdb_kg.memory.oxterms import check_iri
+from emdb_kg.runs.pool import BACKENDS as RUN_BACKENDS
 
 __all__ = ["main", "parse_binding"]
 
@@ -316,7 +317,9 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         world_modules=tuple(args.world_module),
         from_memory=args.from_memory,
     )
-    run_benchmark(config, args.out, workers=args.workers)
+    run_benchmark(
+        config, args.out, workers=args.workers, backend=args.backend, address=args.address
+    )
     print((Path(args.out) / "table.md").read_text(encoding="utf-8"))
     print(f"wrote {args.out}/curves.png, table.md, table.json, episodes/, emdb/")
     return 0
@@ -439,6 +442,17 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--world-module", action="append", default=[], metavar="MODULE")
     w.set_defaults(handler=_cmd_worlds)
 
+    def pool_options(p: argparse.ArgumentParser) -> None:
+        """Where a command's independent runs go (:func:`emdb_kg.runs.pool.run_tasks`)."""
+        p.add_argument(
+            "--backend",
+            choices=RUN_BACKENDS,
+            default="process",
+            help="process: a local process pool of --workers; ray: Ray tasks, on a local Ray "
+            "of --workers CPUs or the cluster at --address",
+        )
+        p.add_argument("--address", default=None, help="an existing Ray cluster (ray backend)")
+
     rp = sub.add_parser(
         "reproduce", help="the paper's experiments: Figure 4, Table 2 and the goal trees"
     )
@@ -447,8 +461,7 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("--trials", type=int, default=750, help="trials per run (the paper: 750)")
     rp.add_argument("--seed", type=int, default=0, help="run k of each method uses seed+k")
     rp.add_argument("--workers", type=int, default=None, help="parallel runs (default: 2)")
-    rp.add_argument("--backend", choices=["process", "ray"], default="process")
-    rp.add_argument("--address", default=None, help="an existing Ray cluster (ray backend)")
+    pool_options(rp)
     rp.add_argument(
         "--redraw", action="store_true", help="redraw the figure and tables from the runs in OUT"
     )
@@ -465,9 +478,8 @@ def _parser() -> argparse.ArgumentParser:
         "--methods", default="combined,top-down,ppo,dqn,random", help="comma-separated methods"
     )
     b.add_argument("--out", default="results/benchmark", help="output folder")
-    b.add_argument(
-        "--workers", type=int, default=1, help="runs at once, in a process pool (default 1)"
-    )
+    b.add_argument("--workers", type=int, default=1, help="runs at once (default 1)")
+    pool_options(b)
     b.add_argument(
         "--from-memory",
         metavar="FOLDER",

@@ -6,6 +6,7 @@ import csv
 import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -170,6 +171,15 @@ def test_the_benchmark_command(
         BenchmarkConfig(world="taxi", runs=0)
 
 
+def _without_wall_time(table: dict[str, Any]) -> dict[str, Any]:
+    """``table`` without its wall times, the only figures that differ between two runs."""
+    for row in table["methods"].values():
+        row.pop("seconds")
+        for run in row["runs"]:
+            run.pop("seconds")
+    return table
+
+
 def test_a_pool_of_workers_gives_the_same_table(
     tmp_path: Path, checkout_worlds: dict[str, str]
 ) -> None:
@@ -177,14 +187,68 @@ def test_a_pool_of_workers_gives_the_same_table(
     config = BenchmarkConfig(world="taxi", runs=2, steps=120, methods=("top-down",))
     here = run_benchmark(config, tmp_path / "here", show_progress=False)
     pooled = run_benchmark(config, tmp_path / "pool", show_progress=False, workers=2)
-    for table in (here, pooled):
-        for run in table["methods"]["top-down"]["runs"]:
-            run.pop("seconds")
-        table["methods"]["top-down"].pop("seconds")
-    assert pooled == here
+    assert _without_wall_time(pooled) == _without_wall_time(here)
     for seed in (0, 1):
         name = f"episodes/top-down-seed{seed}.csv"
         assert (tmp_path / "pool" / name).read_text() == (tmp_path / "here" / name).read_text()
+
+
+@pytest.mark.slow  # a local Ray's start and its workers' imports: about 13 s on 2 cores
+def test_ray_gives_the_process_pools_table(
+    tmp_path: Path, checkout_worlds: dict[str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """emdb-kg benchmark --backend ray runs every run as a Ray task on a local Ray and writes
+    the table.json and the episodes of the process pool (all but the wall times)."""
+    pytest.importorskip("ray")
+    argv = ["benchmark", "--world", "taxi", "--runs", "2", "--steps", "200", "--workers", "2"]
+    argv += ["--methods", "top-down,random"]
+    for backend in ("process", "ray"):
+        assert main([*argv, "--backend", backend, "--out", str(tmp_path / backend)]) == 0
+    capsys.readouterr()
+    pooled, rayed = (
+        _without_wall_time(json.loads((tmp_path / b / "table.json").read_text()))
+        for b in ("process", "ray")
+    )
+    assert rayed == pooled and set(rayed["methods"]) == {"top-down", "random"}
+    assert [r["seed"] for r in rayed["methods"]["random"]["runs"]] == [0, 1]
+    for name in ("top-down-seed0", "top-down-seed1", "random-seed0", "random-seed1"):
+        episodes = f"episodes/{name}.csv"
+        assert (tmp_path / "ray" / episodes).read_text() == (
+            tmp_path / "process" / episodes
+        ).read_text()
+
+
+@pytest.mark.slow  # a local Ray's start: about 10 s on 2 cores, under a second on a started one
+def test_ray_gives_a_tasks_error_in_one_line(
+    tmp_path: Path, checkout_worlds: dict[str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run that fails in a Ray task (a world that is not registered) is one line and
+    exit 2, as in the process pool: the task's own error, not Ray's traceback of it."""
+    pytest.importorskip("ray")
+    argv = ["benchmark", "--world", "no-such-world", "--runs", "2", "--steps", "50"]
+    argv += ["--methods", "random", "--workers", "2", "--out", str(tmp_path)]
+    assert main([*argv, "--backend", "ray"]) == 2
+    err = capsys.readouterr().err
+    assert err.splitlines()[-1] == (
+        "emdb-kg: error: unknown world 'no-such-world'; registered worlds: "
+        + ", ".join(sorted(checkout_worlds))
+    )
+    assert "Traceback" not in err and "ray::" not in err
+
+
+def test_the_backend_is_checked_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """An --address without --backend ray, and an unknown backend, are refused in one line
+    before the output folder is made."""
+    argv = ["benchmark", "--world", "taxi", "--methods", "random", "--out", str(tmp_path / "b")]
+    assert main([*argv, "--address", "127.0.0.1:6379"]) == 2
+    assert capsys.readouterr().err == (
+        "emdb-kg: error: --address 127.0.0.1:6379 is a Ray cluster's: add --backend ray\n"
+    )
+    with pytest.raises(ConfigError, match="unknown backend 'slurm'; choose process or ray"):
+        run_benchmark(BenchmarkConfig(world="taxi"), tmp_path / "b", backend="slurm")
+    assert not (tmp_path / "b").exists()
 
 
 def test_a_benchmark_starts_from_an_earlier_ones_memories(

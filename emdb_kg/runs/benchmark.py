@@ -59,7 +59,7 @@ from emdb_kg.loop.world import World
 from emdb_kg.runs.checkpoint import checkpoint_folders
 from emdb_kg.runs.experiments import run_one, write_run
 from emdb_kg.runs.metering import Episode, Meter, MeteredWorld, RunSeries
-from emdb_kg.runs.pool import run_tasks
+from emdb_kg.runs.pool import check_backend, run_tasks
 from emdb_kg.runs.subgoals import discovered_goals, score_goals
 from emdb_kg.runs.worlds import import_modules, make_world
 
@@ -234,17 +234,26 @@ def _run_method(
 
 
 def run_benchmark(
-    config: BenchmarkConfig, out: str | Path, *, show_progress: bool = True, workers: int = 1
+    config: BenchmarkConfig,
+    out: str | Path,
+    *,
+    show_progress: bool = True,
+    workers: int = 1,
+    backend: str = "process",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Run every method of ``config`` for every seed; write the curves, the table, the runs.
 
-    With ``workers`` > 1 the runs go to a process pool (progress then counts whole
-    runs); every run is a pure function of its method and seed, one torch thread
-    each, so the results do not depend on ``workers``. Returns the table as
-    written to ``table.json``.
+    The runs go where the reproduction's go (:func:`~emdb_kg.runs.pool.run_tasks`):
+    with ``workers`` > 1 to a local process pool, with ``backend="ray"`` to Ray
+    tasks (a local Ray of ``workers`` CPUs, or the cluster at ``address``, whose
+    nodes must see ``out``); progress then counts whole runs. Every run is a pure
+    function of its method and seed, one torch thread each, so the results do not
+    depend on ``workers`` or ``backend``. Returns the table as written to ``table.json``.
     """
     from tqdm import tqdm
 
+    check_backend(backend, address)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     if any(m in PEER_METHODS for m in config.methods):
@@ -276,13 +285,15 @@ def run_benchmark(
     with tqdm(
         total=config.steps * len(jobs), unit="step", disable=not show_progress, desc=config.world
     ) as bar:
-        if workers > 1:
+        if workers > 1 or backend != "process":
 
             def done(run: RunSeries) -> None:
                 bar.update(config.steps)
                 bar.set_postfix_str(f"{run.method} seed {run.seed} done")
 
-            series = run_tasks(_run_job, jobs, workers=workers, done=done)
+            series = run_tasks(
+                _run_job, jobs, workers=workers, backend=backend, address=address, done=done
+            )
         else:
             for method, _, seed, _ in jobs:
                 bar.set_postfix_str(f"{method} seed {seed}")

@@ -9,15 +9,25 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import suppress
 from typing import Any, TypeVar
 
 from emdb_kg.errors import ConfigError
 
-__all__ = ["BACKENDS", "run_tasks"]
+__all__ = ["BACKENDS", "check_backend", "run_tasks"]
 
 BACKENDS = ("process", "ray")
 
 _R = TypeVar("_R")
+
+
+def check_backend(backend: str, address: str | None) -> None:
+    """Refuse, before any run starts, a backend that is not one of :data:`BACKENDS` and an
+    ``address`` (a Ray cluster's) without the ray backend."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"unknown backend {backend!r}; choose {' or '.join(BACKENDS)}")
+    if address is not None and backend != "ray":
+        raise ConfigError(f"--address {address} is a Ray cluster's: add --backend ray")
 
 
 def run_tasks(
@@ -34,7 +44,10 @@ def run_tasks(
 
     ``task`` must be a module-level function (it is pickled to the workers).
     With ``workers <= 1`` and the process backend, everything runs here, in order.
+    ``backend`` and ``address`` are checked by :func:`check_backend`. A task's error is
+    raised here as the task raised it, on either backend.
     """
+    check_backend(backend, address)
     results: list[_R] = []
 
     def finished(result: _R) -> None:
@@ -57,10 +70,19 @@ def run_tasks(
         pending = [remote.remote(*a) for a in arguments]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
-            finished(ray.get(ready[0]))
+            try:
+                result = ray.get(ready[0])
+            except ray.exceptions.RayTaskError as error:  # the task's own error, as a pool's
+                for ref in pending:  # stopped and waited for: nothing runs on, nothing is logged
+                    ray.cancel(ref)
+                for ref in pending:
+                    with suppress(ray.exceptions.RayError):
+                        ray.get(ref)
+                if error.cause is None:
+                    raise
+                raise error.cause from error
+            finished(result)
         return results
-    if backend != "process":
-        raise ConfigError(f"unknown backend {backend!r}; choose {' or '.join(BACKENDS)}")
     if workers <= 1:
         for a in arguments:
             finished(task(*a))
