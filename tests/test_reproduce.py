@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from emdb_kg.errors import ConfigError
 from emdb_kg.runs.reproduce import reproduce, stable_trial
 
 
@@ -69,6 +70,16 @@ def test_ray_gives_the_same_results(tmp_path: Path, tiny: tuple[Path, dict[str, 
         tmp_path, runs=2, trials=14, workers=2, backend="ray", progress=False, methods=("top-down",)
     )
     assert again["top-down"]["per_run_last100"] == summary["top-down"]["per_run_last100"]  # type: ignore[index]
+
+
+def test_the_backend_is_checked_before_anything_is_written(tmp_path: Path) -> None:
+    """An unknown backend, or an address without the ray backend, is refused before the
+    output folder is made, a redraw's too."""
+    with pytest.raises(ConfigError, match="unknown backend 'slurm'"):
+        reproduce(tmp_path / "a", backend="slurm", progress=False)
+    with pytest.raises(ConfigError, match="is a Ray cluster's: add --backend ray"):
+        reproduce(tmp_path / "a", address="127.0.0.1:6379", redraw=True, progress=False)
+    assert not (tmp_path / "a").exists()
 
 
 def test_stable_trial() -> None:

@@ -33,7 +33,7 @@ import numpy as np
 from emdb_kg.errors import ConfigError
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.runs.experiments import run_one, write_run
-from emdb_kg.runs.pool import run_tasks
+from emdb_kg.runs.pool import check_backend, run_tasks
 
 __all__ = ["METHOD_ORDER", "RunSummary", "reproduce", "stable_trial", "summarise", "table2"]
 
@@ -204,6 +204,7 @@ def reproduce(
     unknown = [m for m in methods if m not in METHOD_ORDER]
     if unknown:
         raise ConfigError(f"unknown method {unknown[0]!r}; choose from {', '.join(METHOD_ORDER)}")
+    check_backend(backend, address)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
     workers = workers if workers is not None else max(1, min(os.cpu_count() or 1, 2))
