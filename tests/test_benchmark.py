@@ -193,7 +193,7 @@ def test_a_pool_of_workers_gives_the_same_table(
         assert (tmp_path / "pool" / name).read_text() == (tmp_path / "here" / name).read_text()
 
 
-@pytest.mark.slow  # a local Ray's start and its workers' imports: about 13 s on 2 cores
+@pytest.mark.slow  # 17 s on 2 idle cores, 13 s of it a local Ray's start and workers' imports
 def test_ray_gives_the_process_pools_table(
     tmp_path: Path, checkout_worlds: dict[str, str], capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -218,7 +218,7 @@ def test_ray_gives_the_process_pools_table(
         ).read_text()
 
 
-@pytest.mark.slow  # a local Ray's start: about 10 s on 2 cores, under a second on a started one
+@pytest.mark.slow  # a local Ray's start: 35 s on 2 busy cores; under a second on a started Ray
 def test_ray_gives_a_tasks_error_in_one_line(
     tmp_path: Path, checkout_worlds: dict[str, str], capsys: pytest.CaptureFixture[str]
 ) -> None:
