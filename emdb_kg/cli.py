@@ -16,13 +16,14 @@ import logging
 import re
 import sys
 from collections.abc import Callable, Sequence
+from contextlib import ExitStack
 from pathlib import Path
 
 from rdflib import Literal, URIRef
 from rdflib.term import Node
 
 from emdb_kg import __version__
-from emdb_kg.errors import ConfigError, EmdbError, InputError, QueryError
+from emdb_kg.errors import BusyError, ConfigError, EmdbError, InputError, QueryError
 from emdb_kg.memory import BACKENDS, LongTermMemory, QueryResult
 from emdb_kg.memory.oxterms import check_iri
 
@@ -165,12 +166,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0 if report.conforms else 1
 
 
-def _run_memory(args: argparse.Namespace, run_id: str) -> LongTermMemory | None:
-    """The memory a run writes to: embedded by default, or a named graph on an endpoint."""
+def _run_memory(
+    args: argparse.Namespace, run_id: str, identity: str, held: ExitStack
+) -> LongTermMemory:
+    """The memory a run writes to: embedded by default, or on an endpoint the graph named
+    by the run's ``identity``, claimed for this process until ``held`` closes."""
+    from emdb_kg.runs.ownership import GraphClaim
+
     if args.store == "sparql":
         if not args.endpoint:
             raise ConfigError("--store sparql needs --endpoint URL")
-        return LongTermMemory("sparql", endpoint=args.endpoint, run_id=run_id)
+        memory = LongTermMemory("sparql", endpoint=args.endpoint, run_id=run_id, graph=identity)
+        held.enter_context(GraphClaim(memory, identity))
+        return memory
     if args.endpoint:
         raise ConfigError("--endpoint goes with --store sparql")
     return LongTermMemory(args.store, run_id=run_id)
@@ -190,26 +198,34 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     from emdb_kg.config import load_config, preset
     from emdb_kg.runs.experiments import resume_run, run_one, write_run
+    from emdb_kg.runs.ownership import RunLock, new_run_id, run_folder
 
     if args.runs < 1 or args.trials < 1:
         raise ConfigError("--runs and --trials must be at least 1")
     if args.checkpoint_every < 0:
         raise ConfigError("--checkpoint-every must be >= 0")
     if args.resume:
-        folder = Path(args.resume)
-        with tqdm(unit="trial", desc="resume") as bar:
+        given = Path(args.resume)
+        folder = given.parent.parent if (given / "manifest.json").is_file() else given
+        if not folder.is_dir():
+            raise InputError(f"no usable checkpoint in {given}")
+        with ExitStack() as held:
+            held.enter_context(RunLock(folder))
+            bar = held.enter_context(tqdm(unit="trial", desc="resume"))
+
+            def open_memory(run_id: str, identity: str) -> LongTermMemory:
+                return _run_memory(args, run_id, identity, held)
+
             try:
                 result = resume_run(
-                    folder,
+                    given,
                     progress=lambda _r: bar.update(1),
                     checkpoint_every=args.checkpoint_every,
-                    ltm=_run_memory(args, "resumed") if args.store == "sparql" else None,
+                    open_memory=open_memory if args.store == "sparql" else None,
                 )
             except EmdbError:
                 _mark_failed(folder)
                 raise
-            if (folder / "manifest.json").is_file():
-                folder = folder.parent.parent
             write_run(result, folder)
             _report(bar, f"resumed {folder}", result, folder)
         return 0
@@ -221,26 +237,31 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with tqdm(total=args.runs * args.trials, unit="trial", desc=config.name) as bar:
         for k in range(args.runs):
             seed = args.seed + k
-            folder = out / config.name / f"run-{k}"
-            try:
-                result = run_one(
-                    config,
-                    seed,
-                    trials=args.trials,
-                    world=args.world,
-                    world_options=options,
-                    world_modules=tuple(args.world_module),
-                    progress=lambda _r: bar.update(1),
-                    ltm=_run_memory(args, f"{config.name}-{seed}"),
-                    folder=folder,
-                    checkpoint_every=args.checkpoint_every,
-                    from_memory=args.from_memory,
-                )
-            except EmdbError:
-                _mark_failed(folder)
-                raise
-            write_run(result, folder)
-            (folder / "FAILED").unlink(missing_ok=True)
+            folder = run_folder(out, config.name, seed)
+            identity = new_run_id(config.name, seed)
+            with ExitStack() as held:
+                ltm = _run_memory(args, f"{config.name}-{seed}", identity, held)
+                held.enter_context(RunLock(folder, identity))
+                try:
+                    result = run_one(
+                        config,
+                        seed,
+                        trials=args.trials,
+                        world=args.world,
+                        world_options=options,
+                        world_modules=tuple(args.world_module),
+                        progress=lambda _r: bar.update(1),
+                        ltm=ltm,
+                        folder=folder,
+                        checkpoint_every=args.checkpoint_every,
+                        from_memory=args.from_memory,
+                        identity=identity,
+                    )
+                except EmdbError:
+                    _mark_failed(folder)
+                    raise
+                write_run(result, folder)
+                (folder / "FAILED").unlink(missing_ok=True)
             _report(bar, f"{config.name} run {k} (seed {seed})", result, folder)
     return 0
 
@@ -263,9 +284,10 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
 
 
 def _mark_failed(folder: Path) -> None:
-    """Leave a visible marker in a run folder whose run stopped on an error."""
-    if folder.is_dir():
-        error = sys.exc_info()[1]
+    """Leave a visible marker in a run folder whose run stopped on an error (not one that
+    was refused a graph another run holds: it never started)."""
+    error = sys.exc_info()[1]
+    if folder.is_dir() and not isinstance(error, BusyError):
         (folder / "FAILED").write_text(f"{error}\n", encoding="utf-8")
 
 
@@ -375,7 +397,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--runs", type=int, default=1, help="how many runs (seeds S, S+1, ...)")
     r.add_argument("--trials", type=int, default=750, help="trials per run (the paper: 750)")
     r.add_argument("--seed", type=int, default=0, help="the first run's seed")
-    r.add_argument("--out", default="results", help="writes OUT/<method>/run-<k>/")
+    r.add_argument("--out", default="results", help="writes OUT/<method>/seed-<seed>/")
     r.add_argument(
         "--config", default=None, metavar="FILE.toml", help="override the method's values"
     )

@@ -8,6 +8,7 @@ library user can catch them all in one ``except``.
 from __future__ import annotations
 
 __all__ = [
+    "BusyError",
     "ConfigError",
     "EmdbError",
     "InputError",
@@ -34,3 +35,7 @@ class StoreError(EmdbError):
 
 class ConfigError(EmdbError):
     """A configuration value has the wrong type, range or name."""
+
+
+class BusyError(EmdbError):
+    """A run folder or a store's graph is held by another live run."""

@@ -42,7 +42,8 @@ class StoreOptions:
     """What an opener is asked for: the graph's name and the options the user gave."""
 
     identifier: URIRef
-    """The name of the memory's graph: its run namespace (``<MEMORY_BASE><run_id>/``)."""
+    """The name of the memory's graph: its run namespace (``<MEMORY_BASE><run_id>/``), or
+    ``<MEMORY_BASE><graph>/`` for a memory given a graph of its own (see ``LongTermMemory``)."""
     path: str | os.PathLike[str] | None = None
     """``path=``: where an embedded store keeps its files, if on disk."""
     endpoint: str | None = None

@@ -91,8 +91,9 @@ class MemoryBase:
         path: str | os.PathLike[str] | None = None,
         endpoint: str | None = None,
         run_id: str = "run",
+        graph: str | None = None,
     ) -> None:
-        self._setup(backend, run_id, path=path, endpoint=endpoint)
+        self._setup(backend, run_id, path=path, endpoint=endpoint, graph=graph)
 
     def _setup(
         self,
@@ -102,10 +103,14 @@ class MemoryBase:
         path: str | os.PathLike[str] | None = None,
         endpoint: str | None = None,
         preloaded: ox.Store | None = None,
+        graph: str | None = None,
     ) -> None:
-        """Open the store of ``backend`` for the run ``run_id`` (see :class:`StoreOptions`)."""
+        """Open the store of ``backend`` for the run ``run_id`` (see :class:`StoreOptions`),
+        its graph named after ``graph`` (by default ``run_id``)."""
         opener = opener_of(backend)
         check_run_id(run_id)
+        if graph is not None:
+            check_run_id(graph)
         self.backend = backend
         self.run_id = run_id
         self.ns = memory_namespace(run_id)
@@ -113,9 +118,8 @@ class MemoryBase:
         self.version = 0
         self.structure_version = 0
         self._prepared: dict[str, Query] = {}  # parsed once for rdflib's own engine
-        self._graph = opener(
-            StoreOptions(URIRef(str(self.ns)), path=path, endpoint=endpoint, preloaded=preloaded)
-        )
+        name = URIRef(str(self.ns if graph is None else memory_namespace(graph)))
+        self._graph = opener(StoreOptions(name, path=path, endpoint=endpoint, preloaded=preloaded))
         self._graph.bind("emdb", EMDB_IRI)
         self._graph.bind("mem", str(self.ns))
         self._remote = isinstance(self._graph.store, SPARQLStore)

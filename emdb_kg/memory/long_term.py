@@ -22,7 +22,11 @@ class LongTermMemory(NodeWriters, QueryMethods, FileMethods):
             ``/update`` are appended unless the URL already names them).
         run_id: names this memory's instances, which live under
             ``https://w3id.org/emdb-kg/memory/<run_id>/``; it also names the
-            graph the memory lives in.
+            graph the memory lives in, unless ``graph`` does.
+        graph: names the graph the memory lives in
+            (``https://w3id.org/emdb-kg/memory/<graph>/``) when it differs from
+            ``run_id``: on a store shared by many runs, each run's own graph,
+            while runs of one method and seed keep the same instance IRIs.
 
     Every node gets an IRI (no blank nodes, which remote stores refuse).
     ``version`` counts every write; ``structure_version`` only those that may

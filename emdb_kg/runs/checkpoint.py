@@ -26,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import secrets
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -101,9 +102,7 @@ def write_checkpoint(
     base = Path(root) / "checkpoints"
     base.mkdir(parents=True, exist_ok=True)
     final = base / f"trial-{trial:06d}"
-    tmp = base / f".tmp-{final.name}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
+    tmp = base / f".tmp-{final.name}-{os.getpid()}-{secrets.token_hex(4)}"  # this process's own
     tmp.mkdir()
     try:
         write_memory(tmp / "ltm.nt")

@@ -6,6 +6,10 @@ iterations in the fruit shop and reports the iterations per trial.
 (:mod:`emdb_kg.runs.worlds`) or a World object; :func:`write_run` stores it as
 ``ltm.ttl`` (the memory) and ``trials.csv``
 (``trial,phase,iterations,success,optimal_steps``).
+
+Every run has an identity, ``<method>-<seed>-<8 hex>``
+(:func:`~emdb_kg.runs.ownership.new_run_id`), that its checkpoints and
+``run.json`` record and that a resume keeps.
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import os
+import secrets
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -27,6 +33,7 @@ from emdb_kg.loop.world import World
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.perception import ClassifierBank
 from emdb_kg.runs.checkpoint import KEEP, Checkpoint, latest_checkpoint, write_checkpoint
+from emdb_kg.runs.ownership import new_run_id
 from emdb_kg.runs.worlds import import_modules, make_world
 
 __all__ = [
@@ -60,6 +67,8 @@ class RunResult:
     iterations: int
     bank: ClassifierBank | None = None
     """The perceptual classes at the end (what the goals' and P-Nodes' classes hold)."""
+    identity: str | None = None
+    """The run's identity, ``<method>-<seed>-<8 hex>`` (None: a run of an older version)."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,7 @@ def run_one(
     keep_checkpoints: int = KEEP,
     from_memory: str | Path | None = None,
     stop: Callable[[TrialRecord], bool] | None = None,
+    identity: str | None = None,
 ) -> RunResult:
     """Run one method for one seed in a world; the same seed gives the same run.
 
@@ -104,7 +114,10 @@ def run_one(
     run folder), the run starts from that run's memory and classifiers instead
     of an empty memory. With ``stop``, the run ends after the first trial for
     which ``stop(record)`` holds (a budget of environment steps spent, say),
-    ``trials`` being then the most it may last.
+    ``trials`` being then the most it may last. ``identity`` is the run's identity
+    (a new one by default; see :mod:`emdb_kg.runs.ownership`); ``run_id`` names the
+    memory's instances (``<method>-<seed>`` by default). A caller that gives
+    ``folder`` owns it: :class:`~emdb_kg.runs.ownership.RunLock` keeps others out.
     """
     if trials < 1:
         raise ConfigError(f"a run needs at least one trial, not {trials}")
@@ -122,7 +135,10 @@ def run_one(
     agent = Agent(config, world, seed=seed, ltm=ltm, run_id=run_id or f"{config.name}-{seed}")
     if earlier is not None:
         agent.adopt_memory(earlier.bank, iteration=int(earlier.state["agent"]["iteration"]))
-    return _run(agent, trials, spec, progress, folder, checkpoint_every, keep_checkpoints, stop)
+    identity = identity or new_run_id(config.name, seed)
+    return _run(
+        agent, trials, spec, identity, progress, folder, checkpoint_every, keep_checkpoints, stop
+    )
 
 
 def _check_fits(state: dict[str, Any], world: World, source: str | Path) -> None:
@@ -145,15 +161,18 @@ def resume_run(
     progress: Callable[[TrialRecord], None] | None = None,
     checkpoint_every: int = 0,
     keep_checkpoints: int = KEEP,
-    ltm: LongTermMemory | None = None,
+    open_memory: Callable[[str, str], LongTermMemory] | None = None,
     world: World | None = None,
     warn: Callable[[str], None] | None = None,
 ) -> RunResult:
     """Continue the run whose checkpoints are in ``folder`` from its newest good checkpoint.
 
-    The remaining trials are exactly those an uninterrupted run would have had.
-    ``ltm`` (an empty memory on another store) receives the checkpoint's graph;
-    ``world`` is needed only when the run's world was given as an object.
+    The remaining trials are exactly those an uninterrupted run would have had, and
+    the run keeps its identity. ``open_memory(run_id, identity)`` opens the memory
+    to continue in (a memory on another store, emptied and given the checkpoint's
+    graph), from the namespace of the run's instances and the run's identity (which
+    names its graph on a shared store); by default the run goes on in an embedded
+    memory. ``world`` is needed only when the run's world was given as an object.
     """
     checkpoint = latest_checkpoint(folder, warn=warn or _warn)
     if checkpoint is None:
@@ -169,14 +188,19 @@ def resume_run(
         if spec is None:
             raise InputError(f"the run in {folder} lived in a world given as an object: pass it")
         world = spec.build(trials)
-    memory = _load_memory(checkpoint, ltm, run_id=str(state["run_id"]))
+    identity = str(run.get("id") or new_run_id(config.name, int(state["seed"])))
+    namespace = str(state["run_id"])
+    target = None if open_memory is None else open_memory(namespace, identity)
+    memory = _load_memory(checkpoint, target, run_id=namespace)
     agent = Agent(config, world, seed=int(state["seed"]), ltm=memory)
     agent.load_state_dict(state, checkpoint.bank)
     agent.records = read_trials(checkpoint.trials_file)
     run_folder = Path(folder)
     if (run_folder / "manifest.json").is_file():  # given a checkpoint: its run is two levels up
         run_folder = run_folder.parent.parent
-    return _run(agent, trials, spec, progress, run_folder, checkpoint_every, keep_checkpoints)
+    return _run(
+        agent, trials, spec, identity, progress, run_folder, checkpoint_every, keep_checkpoints
+    )
 
 
 def _warn(message: str) -> None:
@@ -197,6 +221,7 @@ def _run(
     agent: Agent,
     trials: int,
     spec: WorldSpec | None,
+    identity: str,
     progress: Callable[[TrialRecord], None] | None,
     folder: str | Path | None,
     checkpoint_every: int,
@@ -204,6 +229,7 @@ def _run(
     stop: Callable[[TrialRecord], bool] | None = None,
 ) -> RunResult:
     run = {
+        "id": identity,
         "trials": trials,
         "world": None if spec is None else spec.name,
         "world_options": {} if spec is None else spec.options,
@@ -247,7 +273,14 @@ def _run(
     if done:
         seconds = float("nan")  # a resumed run's wall time covers only its second part
     return RunResult(
-        agent.config.name, agent.seed, records, agent.ltm, seconds, agent.iteration, agent.bank
+        agent.config.name,
+        agent.seed,
+        records,
+        agent.ltm,
+        seconds,
+        agent.iteration,
+        agent.bank,
+        identity,
     )
 
 
@@ -258,7 +291,7 @@ class _StopRun(Exception):  # noqa: N818 - a signal to stop, not an error
 def write_trials(records: Sequence[TrialRecord], path: str | Path) -> Path:
     """Write trial records as CSV (``trial,phase,iterations,success,optimal_steps``)."""
     target = Path(path)
-    tmp = target.with_name(f".{target.name}.tmp")
+    tmp = target.with_name(f".{target.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
     with tmp.open("w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
         writer.writerow(TRIAL_COLUMNS)
@@ -270,14 +303,15 @@ def write_trials(records: Sequence[TrialRecord], path: str | Path) -> Path:
 
 
 def write_run(result: RunResult, folder: str | Path) -> Path:
-    """Write ``ltm.ttl``, ``trials.csv`` and ``run.json`` (method, seed, length, iterations
-    and the run's own wall time, null when unknown) of a run into ``folder``."""
+    """Write ``ltm.ttl``, ``trials.csv`` and ``run.json`` (the run's identity, method, seed,
+    length, iterations and own wall time, null when unknown) of a run into ``folder``."""
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     result.memory.save(out / "ltm.ttl")
     write_trials(result.trials, out / "trials.csv")
     seconds = None if result.seconds != result.seconds else round(result.seconds, 3)  # nan
     facts = {
+        "id": result.identity,
         "method": result.method,
         "seed": result.seed,
         "trials": len(result.trials),

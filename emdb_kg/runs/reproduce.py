@@ -12,7 +12,8 @@ in parallel on a local process pool or as Ray tasks, and writes:
 - ``table2.md``: the goals of a representative run of ``top-down`` and of
   ``combined`` (the ``goals`` SPARQL query);
 - ``goal-tree-<method>.html``: that run's goal tree;
-- ``<method>/run-<k>/``: each run's ``ltm.ttl`` and ``trials.csv``.
+- ``<method>/seed-<seed>/``: each run's ``ltm.ttl``, ``trials.csv`` and ``run.json``,
+  the folder held by its run while it writes (:class:`~emdb_kg.runs.ownership.RunLock`).
 
 The results do not depend on the backend or the number of workers: every run
 is a pure function of its method, seed and length.
@@ -33,6 +34,7 @@ import numpy as np
 from emdb_kg.errors import ConfigError
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.runs.experiments import run_one, write_run
+from emdb_kg.runs.ownership import RunLock, new_run_id, run_folder
 from emdb_kg.runs.pool import run_tasks
 
 __all__ = ["METHOD_ORDER", "RunSummary", "reproduce", "stable_trial", "summarise", "table2"]
@@ -65,8 +67,10 @@ def _run_task(method: str, index: int, seed: int, trials: int, out: str) -> RunS
     from emdb_kg.runs.experiments import read_run_seconds
 
     torch.set_num_threads(1)
-    result = run_one(preset(method), seed, trials=trials)
-    folder = write_run(result, Path(out) / method / f"run-{index}")
+    identity = new_run_id(method, seed)
+    with RunLock(run_folder(out, method, seed), identity) as lock:
+        result = run_one(preset(method), seed, trials=trials, identity=identity)
+        folder = write_run(result, lock.folder)
     return RunSummary(
         method,
         index,
@@ -91,7 +95,7 @@ def _read_runs(
         before = {}
     results = []
     for method, index, seed, trials, _ in tasks:
-        path = folder / method / f"run-{index}" / "trials.csv"
+        path = run_folder(folder, method, seed) / "trials.csv"
         if not path.is_file():
             raise ConfigError(f"cannot redraw: {path} is missing")
         records = read_trials(path)
