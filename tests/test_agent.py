@@ -101,7 +101,7 @@ def test_run_command_writes_memory_and_series(tmp_path: Path) -> None:
         == 0
     )
     for k in (0, 1):
-        folder = tmp_path / "baseline" / f"run-{k}"
+        folder = tmp_path / "baseline" / f"seed-{5 + k}"
         header = (folder / "trials.csv").read_text().splitlines()[0]
         assert header == "trial,phase,iterations,success,optimal_steps"
         assert len(read_trials(folder / "trials.csv")) == 12

@@ -45,6 +45,11 @@ def _snapshot(ltm: LongTermMemory) -> Graph:
     return copy
 
 
+def _graph_of(folder: Path) -> str:
+    """The name of the graph a run folder's run kept its memory in on a SPARQL store."""
+    return str(json.loads((folder / "run.json").read_text())["id"])
+
+
 def _run_command(*args: str) -> list[str]:
     """The `emdb-kg run` command line in a fresh interpreter, with ``args`` appended."""
     return [sys.executable, "-m", "emdb_kg", "run", *args]
@@ -137,7 +142,7 @@ def test_sigkill_then_resume_loses_nothing(reference: Path, tmp_path: Path) -> N
         str(out),
     )
     process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    run_folder = out / "combined" / "run-0"
+    run_folder = out / "combined" / "seed-2"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not checkpoint_folders(run_folder):
         time.sleep(0.02)
@@ -198,7 +203,11 @@ def test_run_on_a_shared_triple_store(tmp_path: Path) -> None:
                 ]
             )
             assert code == 0
-        remote = [LongTermMemory("sparql", endpoint=url, run_id=f"baseline-{s}") for s in (0, 1)]
+        remote = [
+            LongTermMemory("sparql", endpoint=url, run_id=f"baseline-{s}", graph=_graph_of(folder))
+            for s in (0, 1)
+            for folder in [tmp_path / f"s{s}" / "baseline" / f"seed-{s}"]
+        ]
         embedded = [run_one(preset("baseline"), s, trials=8).memory for s in (0, 1)]
         for mine, alone in zip(remote, embedded, strict=True):
             assert len(mine) > 0
@@ -254,7 +263,7 @@ def test_server_dying_mid_run_stops_cleanly(tmp_path: Path) -> None:
         str(out),
     )
     run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    folder = out / "combined" / "run-0"
+    folder = out / "combined" / "seed-3"
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and not checkpoint_folders(folder):

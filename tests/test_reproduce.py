@@ -38,7 +38,7 @@ def test_reproduction_writes_every_artefact(tiny: tuple[Path, dict[str, object]]
         assert row["runs"] == 2 and row["trials"] == 14
         assert (out / f"goal-tree-{method}.html").is_file()
         for k in (0, 1):
-            assert (out / method / f"run-{k}" / "trials.csv").is_file()
+            assert (out / method / f"seed-{k}" / "trials.csv").is_file()
     table = (out / "table2.md").read_text()
     assert "## top-down" in table and "## combined" in table
 
@@ -49,7 +49,7 @@ def test_summary_matches_the_run_files(tiny: tuple[Path, dict[str, object]]) -> 
     for method in ("baseline", "combined"):
         means = []
         for k in (0, 1):
-            lines = (out / method / f"run-{k}" / "trials.csv").read_text().splitlines()[1:]
+            lines = (out / method / f"seed-{k}" / "trials.csv").read_text().splitlines()[1:]
             means.append(np.mean([int(line.split(",")[2]) for line in lines]))
         assert summary[method]["last100_mean"] == pytest.approx(np.mean(means), abs=1e-3)  # type: ignore[index]
 
@@ -90,7 +90,7 @@ def test_redraw_keeps_each_run_its_own_time(
     assert all(isinstance(s, float) and s > 0 for s in seconds)
     redrawn = reproduce(out, runs=2, trials=14, redraw=True, progress=False)
     assert redrawn["combined"]["per_run_seconds"] == seconds  # type: ignore[index]
-    (out / "combined" / "run-1" / "run.json").unlink()
+    (out / "combined" / "seed-1" / "run.json").unlink()
     again = reproduce(out, runs=2, trials=14, redraw=True, progress=False)
     assert again["combined"]["per_run_seconds"] == [seconds[0], None]  # type: ignore[index]
     assert again["combined"]["seconds"] is None  # type: ignore[index]

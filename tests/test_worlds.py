@@ -159,7 +159,7 @@ def test_gym_env_runs_through_the_cli(tmp_path: Path) -> None:
     out = tmp_path / "runs"
     argv = ["run", "--world", f"gym:{CORRIDOR}", "--world-module", "tests.test_worlds"]
     assert main([*argv, "--trials", "100", "--out", str(out), "--checkpoint-every", "0"]) == 0
-    folder = out / "combined" / "run-0"
+    folder = out / "combined" / "seed-0"
     trials = read_trials(folder / "trials.csv")
     assert len(trials) == 100 and all(1 <= t.iterations <= 12 for t in trials)
     assert any(t.success for t in trials)
@@ -278,8 +278,8 @@ def test_a_package_adds_a_world_by_entry_point(tmp_path: Path) -> None:
         capture_output=True, text=True, env=env, cwd=tmp_path,
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
-    trials = read_trials(out / "combined" / "run-0" / "trials.csv")
+    trials = read_trials(out / "combined" / "seed-0" / "trials.csv")
     assert len(trials) == 40 and sum(t.success for t in trials) > 20
-    memory = LongTermMemory.load(out / "combined" / "run-0" / "ltm.ttl")
+    memory = LongTermMemory.load(out / "combined" / "seed-0" / "ltm.ttl")
     assert memory.validate().conforms
     assert "Light switched on" in {row["label"] for row in memory.query("goals").values()}
