@@ -120,8 +120,12 @@ class RunLock:
                 f"{self.folder} is in use by {_describe(self._holder())}; "
                 "one run writes a folder at a time"
             ) from None
+        try:
+            self._write_holder(holder_record(self.run_id))
+        except BaseException:
+            self._lock.release()
+            raise
         self.held = True
-        self._write_holder(holder_record(self.run_id))
         return self
 
     def __exit__(
@@ -172,7 +176,8 @@ class GraphClaim:
     def __init__(self, memory: LongTermMemory, run_id: str | None = None) -> None:
         self.memory = memory
         self.graph = URIRef(str(memory.graph.identifier))
-        self.token = Literal(json.dumps(holder_record(run_id), sort_keys=True))
+        claim = {**holder_record(run_id), "claim": secrets.token_hex(4)}  # one per claim
+        self.token = Literal(json.dumps(claim, sort_keys=True))
         self.held = False
 
     def __enter__(self) -> GraphClaim:
