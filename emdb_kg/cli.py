@@ -15,6 +15,7 @@ import json
 import logging
 import re
 import sys
+import traceback
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from rdflib import Literal, URIRef
 from rdflib.term import Node
 
 from emdb_kg import __version__
-from emdb_kg.errors import ConfigError, EmdbError, InputError, QueryError
+from emdb_kg.errors import ConfigError, EmdbError, InputError, QueryError, WorldError
 from emdb_kg.memory import BACKENDS, LongTermMemory, QueryResult
 from emdb_kg.memory.oxterms import check_iri
 
@@ -264,9 +265,25 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
 
 def _mark_failed(folder: Path) -> None:
     """Leave a visible marker in a run folder whose run stopped on an error."""
+    _log_world_error(folder, sys.exc_info()[1])
     if folder.is_dir():
         error = sys.exc_info()[1]
         (folder / "FAILED").write_text(f"{error}\n", encoding="utf-8")
+
+
+def _log_world_error(folder: Path, error: BaseException | None) -> None:
+    """Write what a world raised, with its traceback, to ``error.log`` in its run folder
+    (made if the world failed before the run began): the terminal gets one line, that names
+    the file."""
+    if not isinstance(error, WorldError) or error.__cause__ is None:
+        return
+    log = folder / "error.log"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        log.write_text("".join(traceback.format_exception(error)), encoding="utf-8")
+    except OSError:
+        return
+    error.log = log
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:

@@ -7,12 +7,16 @@ library user can catch them all in one ``except``.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 __all__ = [
     "ConfigError",
     "EmdbError",
     "InputError",
     "QueryError",
     "StoreError",
+    "WorldError",
+    "one_line",
 ]
 
 
@@ -34,3 +38,25 @@ class StoreError(EmdbError):
 
 class ConfigError(EmdbError):
     """A configuration value has the wrong type, range or name."""
+
+
+class WorldError(EmdbError):
+    """A world gave the loop what it must not (a value out of range, a wrong length) or raised.
+
+    The message names the world, the trial and the iteration; what the world raised is
+    the ``__cause__``, whose traceback the CLI writes to the run folder (then :attr:`log`).
+    """
+
+    log: Path | None = None
+    """The file that holds the traceback of what the world raised, once written."""
+
+    def __str__(self) -> str:
+        text = super().__str__()
+        return text if self.log is None else f"{text} (its traceback: {self.log})"
+
+
+def one_line(exc: BaseException) -> str:
+    """An exception that was not raised on purpose, in one line: its type and its
+    message's first line."""
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0]}" if lines else type(exc).__name__

@@ -111,16 +111,9 @@ class GymWorld:
         self._seed = EnvSeed(self.env, self.label)
 
     def _perceive(self, observation: Any) -> np.ndarray:
+        """The observation as perceived values (the loop checks their range and number)."""
         raw = observation if self._map is None else self._map(observation, self.env.unwrapped)
-        values = np.asarray(raw, dtype=np.float64).reshape(-1)
-        if values.size != len(self.perception_names) or not np.all(
-            (values >= 0.0) & (values <= 1.0)
-        ):
-            raise ConfigError(
-                f"{self.label}: the perception must be {len(self.perception_names)} values "
-                f"in [0, 1], got {np.array2string(values, precision=3, threshold=12)}"
-            )
-        return values
+        return np.asarray(raw, dtype=np.float64).reshape(-1)
 
     def seed(self, sequence: np.random.SeedSequence) -> None:
         """The env's seed for its first reset, from the run's seed."""

@@ -42,7 +42,15 @@ from emdb_kg.loop.internal import InternalPolicy
 from emdb_kg.loop.learning import Step, learn
 from emdb_kg.loop.motivation import MissionDrive
 from emdb_kg.loop.policies import build_internal_policies
-from emdb_kg.loop.world import Mission, StepOutcome, TrialStart, World, check_world
+from emdb_kg.loop.world import (
+    Mission,
+    StepOutcome,
+    TrialStart,
+    World,
+    check_world,
+    reset_world,
+    step_world,
+)
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.perception import ClassifierBank
 
@@ -385,7 +393,7 @@ class Agent:
         terminal goal from the reset state (None if the world cannot say).
         """
         self.trial += 1
-        start = self.world.reset(self.trial, missions=self._pursued)
+        start = reset_world(self.world, self.trial, missions=self._pursued)
         self.phase = start.phase
         self._perceive(start.perception)
         self._truncated = False
@@ -414,7 +422,7 @@ class Agent:
         terminal = False
         index = self._domain_index.get(step.executed)
         if index is not None:
-            outcome = self.world.step(index)
+            outcome = step_world(self.world, index, trial=self.trial, iteration=self.iteration)
             self._perceive(outcome.perception)
             step.after = self.state
             # the classes of the goals before the step (the mask they gave): what learning

@@ -28,17 +28,35 @@ A drive input is a number in [0, 1]: 1 when the mission is met, so that the
 drive is satisfied (see :mod:`emdb_kg.loop.motivation`). A mission that is not
 live in a trial reads whatever the world says it reads then (the fruit shop's
 place mission reads 1, satisfied, outside its phase).
+
+The loop meets a world through :func:`reset_world` and :func:`step_world`, which
+check what arrives, at every reset and step, before the loop learns from it:
+the perception finite, in [0, 1] and as long as ``perception_names``, every
+drive input and progress measure finite. A world that breaks this, or raises,
+stops the run with a :class:`~emdb_kg.errors.WorldError` naming the world, the
+trial, the iteration and the value, and nothing it gave reaches the memory.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Mission", "StepOutcome", "TrialStart", "World", "check_world"]
+from emdb_kg.errors import WorldError, one_line
+
+__all__ = [
+    "Mission",
+    "StepOutcome",
+    "TrialStart",
+    "World",
+    "check_world",
+    "reset_world",
+    "step_world",
+]
 
 
 @dataclass(frozen=True)
@@ -153,3 +171,106 @@ def check_world(world: object) -> list[str]:
     if not isinstance(world.trial_length, int) or world.trial_length < 1:
         problems.append(f"its trial_length must be a positive integer, not {world.trial_length!r}")
     return problems
+
+
+def reset_world(world: World, trial: int, *, missions: frozenset[str]) -> TrialStart:
+    """``world.reset(trial, missions=missions)``, checked (see the module docstring).
+
+    Raises WorldError, caused by what the world raised if it did.
+    """
+    try:
+        start = world.reset(trial, missions=missions)
+    except Exception as exc:
+        raise WorldError(f"{_at(world, trial)}: its reset raised {one_line(exc)}") from exc
+    if not _fits(world, start):
+        _refuse(world, start, _at(world, trial))
+    return start
+
+
+def step_world(world: World, policy: int, *, trial: int, iteration: int) -> StepOutcome:
+    """``world.step(policy)`` at ``iteration`` of the run, in ``trial``, checked (see the
+    module docstring).
+
+    Raises WorldError, caused by what the world raised if it did.
+    """
+    try:
+        outcome = world.step(policy)
+    except Exception as exc:
+        raise WorldError(
+            f"{_at(world, trial, iteration, policy)}: its step raised {one_line(exc)}"
+        ) from exc
+    if not _fits(world, outcome):
+        _refuse(world, outcome, _at(world, trial, iteration, policy))
+    return outcome
+
+
+def _fits(world: World, seen: TrialStart | StepOutcome) -> bool:
+    """Whether ``seen`` keeps the protocol: a handful of numpy reductions, no loop in Python
+    (a NaN fails both comparisons; a sum of drive inputs is finite when each one is,
+    unless finite ones overflow, which :func:`_refuse` then lets pass)."""
+    perception = seen.perception
+    try:
+        return bool(
+            perception.shape == (len(world.perception_names),)
+            and perception.dtype.kind in "biuf"
+            and perception.min() >= 0.0
+            and perception.max() <= 1.0
+            and math.isfinite(sum(seen.drives.values()))
+            and math.isfinite(sum(seen.progress.values()))
+        )
+    except (AttributeError, TypeError, ValueError):
+        return False
+
+
+def _refuse(world: World, seen: TrialStart | StepOutcome, where: str) -> None:
+    """Raise WorldError naming the first value of ``seen`` that breaks the protocol."""
+    perception = seen.perception
+    names = world.perception_names
+    problem = None
+    if not isinstance(perception, np.ndarray) or perception.dtype.kind not in "biuf":
+        kind = getattr(perception, "dtype", type(perception).__name__)
+        problem = f"a perception of {kind}, not a numpy array of numbers"
+    elif perception.shape != (len(names),):
+        problem = (
+            f"a perception of shape {perception.shape}, not the ({len(names)},) "
+            "of its perception_names"
+        )
+    else:
+        outside = np.flatnonzero(~((perception >= 0.0) & (perception <= 1.0)))
+        if outside.size:
+            i = int(outside[0])
+            problem = f"perception[{i}] ({names[i]!r}) = {_shown(perception[i])}, not in [0, 1]"
+    for kind, values in (("drive input", seen.drives), ("progress", seen.progress)):
+        if problem is not None:
+            break
+        if not isinstance(values, Mapping):
+            problem = f"{kind}s of {type(values).__name__}, not a mapping of missions to numbers"
+            break
+        for key, value in values.items():
+            try:
+                finite = math.isfinite(value)
+            except TypeError:
+                finite = False
+            if not finite:
+                problem = f"{kind} {key!r} = {_shown(value)}, not a finite number"
+                break
+    if problem is not None:
+        raise WorldError(f"{where}: {problem}")
+
+
+def _at(world: World, trial: int, iteration: int | None = None, policy: int = 0) -> str:
+    """Where a world went wrong: at a trial's reset, or at an iteration and its policy."""
+    name = f"world {getattr(world, 'name', type(world).__name__)!r}"
+    if iteration is None:
+        return f"{name} at the reset of trial {trial}"
+    names = world.policy_names
+    done = repr(names[policy]) if 0 <= policy < len(names) else str(policy)
+    return f"{name} at trial {trial}, iteration {iteration} (policy {done})"
+
+
+def _shown(value: object) -> str:
+    """A value as a number when it is one (``nan``, ``7.0``), else its repr, short."""
+    try:
+        return repr(float(value))  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return repr(value)[:40]

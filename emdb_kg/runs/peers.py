@@ -31,7 +31,7 @@ from gymnasium import spaces
 
 from emdb_kg.errors import ConfigError
 from emdb_kg.loop.agent import run_seeds
-from emdb_kg.loop.world import World
+from emdb_kg.loop.world import World, reset_world, step_world
 from emdb_kg.runs.metering import Meter, RunSeries
 
 __all__ = [
@@ -83,14 +83,14 @@ class WorldEnv(gym.Env[np.ndarray, np.int64]):
             self.world.seed(world_seed(seed))
         self.trial += 1
         self.steps = 0
-        start = self.world.reset(self.trial, missions=self._missions)
+        start = reset_world(self.world, self.trial, missions=self._missions)
         self.meter.start(self.world)
         return start.perception.astype(np.float32), {}
 
     def step(self, action: np.int64 | int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One of the world's policies; reward 1 at the terminal mission."""
-        outcome = self.world.step(int(action))
         self.steps += 1
+        outcome = step_world(self.world, int(action), trial=self.trial, iteration=self.steps)
         primitive = self.meter.count(self.world, int(action))
         terminated = bool(outcome.terminal)
         truncated = not terminated and (outcome.truncated or self.steps >= self.world.trial_length)

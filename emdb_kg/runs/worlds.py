@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable, Mapping
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
-from emdb_kg.errors import ConfigError, InputError
+from emdb_kg.errors import ConfigError, InputError, WorldError, one_line
 from emdb_kg.loop.world import World, check_world
 
 __all__ = ["GROUP", "import_modules", "make_world", "world_names"]
@@ -47,6 +47,8 @@ def import_modules(modules: Iterable[str]) -> None:
             importlib.import_module(module)
         except ImportError as exc:
             raise InputError(f"cannot import world module {module!r}: {exc}") from exc
+        except Exception as exc:  # the module's own code failed: WorldError keeps its traceback
+            raise WorldError(f"world module {module!r} raised at import: {one_line(exc)}") from exc
 
 
 def make_world(spec: str, *, trials: int, options: Mapping[str, str] | None = None) -> World:
