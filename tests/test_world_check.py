@@ -96,6 +96,8 @@ class Lamp:
 
 def make_lamp(arg: str | None = None, *, trials: int, fault: str = "none", step: str = "1") -> Lamp:
     """The lamp by its registered name, its fault from ``--world-option``."""
+    if fault == "factory":
+        raise ValueError("no lamp today")
     return Lamp(fault, int(step))
 
 
@@ -156,11 +158,13 @@ def test_a_bad_world_stops_the_agent_before_the_bank(fault: str, step: int, said
 
 
 @pytest.fixture
-def lamp_registered(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``--world lamp`` names :func:`make_lamp`, as an installed package's entry point would."""
+def lamp_registered(monkeypatch: pytest.MonkeyPatch) -> dict[str, EntryPoint]:
+    """``--world lamp`` names :func:`make_lamp`, as an installed package's entry point would;
+    the registered worlds, to add more."""
     found = worlds._entry_points()
     found["lamp"] = EntryPoint("lamp", f"{__name__}:make_lamp", worlds.GROUP)
     monkeypatch.setattr(worlds, "_entry_points", lambda: found)
+    return found
 
 
 def _errors(err: str) -> list[str]:
@@ -203,27 +207,56 @@ def test_a_bad_world_fails_the_run_in_one_line(
         assert not log.exists()
 
 
+@pytest.mark.parametrize(
+    ("how", "said"),
+    [
+        (["--world-module", "broken_lamp"], "world module 'broken_lamp' raised at import: "),
+        (["--world", "broken"], "world 'broken' (broken_lamp:make) cannot be loaded: "),
+    ],
+)
 def test_a_world_module_that_raises_at_import_fails_the_run(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+    how: list[str],
+    said: str,
+    lamp_registered: dict[str, EntryPoint],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    """``--world-module`` whose code raises: one line naming the module and the error, exit 2,
-    FAILED and error.log (with the traceback) in the run folder, nothing on the terminal."""
+    """A ``--world-module``, or a registered world's module, whose code raises: one line
+    naming the module and the error, exit 2, FAILED and error.log (with the traceback) in
+    the run folder, nothing on the terminal."""
     modules = tmp_path / "modules"
     modules.mkdir()
     (modules / "broken_lamp.py").write_text('raise RuntimeError("no bulb in the lamp")\n')
     monkeypatch.syspath_prepend(str(modules))
+    lamp_registered["broken"] = EntryPoint("broken", "broken_lamp:make", worlds.GROUP)
     out = tmp_path / "out"
-    code = main(["run", "--world-module", "broken_lamp", "--trials", "2", "--out", str(out)])
+    code = main(["run", *how, "--trials", "2", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2, err
-    lines = _errors(err)
     folder = out / "combined" / "run-0"
     log = folder / "error.log"
-    assert lines == [
-        "emdb-kg: error: world module 'broken_lamp' raised at import: "
-        f"RuntimeError: no bulb in the lamp (its traceback: {log})"
+    assert _errors(err) == [
+        f"emdb-kg: error: {said}RuntimeError: no bulb in the lamp (its traceback: {log})"
     ], err
     assert "Traceback" not in err
     assert (folder / "FAILED").is_file()
     text = log.read_text(encoding="utf-8")
     assert "Traceback" in text and 'raise RuntimeError("no bulb in the lamp")' in text
+
+
+@pytest.mark.usefixtures("lamp_registered")
+def test_a_world_factory_that_raises_fails_the_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A registered world's factory that raises: one line, exit 2, its traceback in error.log."""
+    out = tmp_path / "out"
+    code = main(["run", "--world", "lamp", "--world-option", "fault=factory", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    log = out / "combined" / "run-0" / "error.log"
+    assert _errors(err) == [
+        "emdb-kg: error: world 'lamp' raised as it was made: ValueError: no lamp today "
+        f"(its traceback: {log})"
+    ], err
+    assert "ValueError: no lamp today" in log.read_text(encoding="utf-8")

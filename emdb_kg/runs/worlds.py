@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable, Mapping
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
-from emdb_kg.errors import ConfigError, InputError, WorldError, one_line
+from emdb_kg.errors import ConfigError, EmdbError, InputError, WorldError, one_line
 from emdb_kg.loop.world import World, check_world
 
 __all__ = ["GROUP", "import_modules", "make_world", "world_names"]
@@ -55,7 +55,9 @@ def make_world(spec: str, *, trials: int, options: Mapping[str, str] | None = No
     """The world named ``spec`` (``NAME`` or ``NAME:ARGUMENT``) for a run of ``trials``.
 
     Raises ConfigError for an unknown name, an option the world does not take,
-    or a world that does not serve the loop (:func:`~emdb_kg.loop.world.check_world`).
+    or a world that does not serve the loop (:func:`~emdb_kg.loop.world.check_world`);
+    WorldError, caused by what was raised, for a plug-in that raises as it is imported
+    or as its factory makes the world.
     """
     name, _, argument = spec.partition(":")
     found = _entry_points().get(name)
@@ -65,10 +67,17 @@ def make_world(spec: str, *, trials: int, options: Mapping[str, str] | None = No
     try:
         factory: Callable[..., Any] = found.load()
     except Exception as exc:  # a broken plug-in: say which one, in one line
-        raise ConfigError(f"world {name!r} ({found.value}) cannot be loaded: {exc}") from exc
+        raise WorldError(
+            f"world {name!r} ({found.value}) cannot be loaded: {one_line(exc)}"
+        ) from exc
     settings = dict(options or {})
     _check_options(name, factory, settings)
-    world: World = factory(argument or None, trials=trials, **settings)
+    try:
+        world: World = factory(argument or None, trials=trials, **settings)
+    except EmdbError:  # the factory's own refusal, already in one line
+        raise
+    except Exception as exc:
+        raise WorldError(f"world {spec!r} raised as it was made: {one_line(exc)}") from exc
     problems = check_world(world)
     if problems:
         raise ConfigError(f"world {spec!r} cannot serve the loop: {'; '.join(problems)}")
