@@ -242,6 +242,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 raise
             write_run(result, folder)
             (folder / "FAILED").unlink(missing_ok=True)
+            (folder / "error.log").unlink(missing_ok=True)  # an earlier failure's
             _report(bar, f"{config.name} run {k} (seed {seed})", result, folder)
     return 0
 

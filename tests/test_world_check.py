@@ -260,3 +260,18 @@ def test_a_world_factory_that_raises_fails_the_run(
         f"(its traceback: {log})"
     ], err
     assert "ValueError: no lamp today" in log.read_text(encoding="utf-8")
+
+
+@pytest.mark.usefixtures("lamp_registered")
+def test_a_run_that_succeeds_clears_an_earlier_failure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A run into the folder of one its world broke leaves neither FAILED nor error.log."""
+    out = tmp_path / "out"
+    command = ["run", "--world", "lamp", "--trials", "4", "--out", str(out)]
+    assert main([*command, "--world-option", "fault=raise"]) == 2
+    folder = out / "combined" / "run-0"
+    assert (folder / "error.log").is_file()
+    assert main(command) == 0, capsys.readouterr().err
+    assert not (folder / "FAILED").exists() and not (folder / "error.log").exists()
+    assert (folder / "trials.csv").is_file()
