@@ -75,6 +75,8 @@ class Lamp:
     def reset(self, trial: int, *, missions: frozenset[str]) -> TrialStart:
         self.trial, self.steps, self.presses, self.light = trial, 0, 0, 0.0
         perception, drives, progress = self._seen()
+        if self.fault == "gym-reset" and trial == FAULT_TRIAL:
+            return (perception, {})  # type: ignore[return-value]  # what a Gymnasium env gives
         return TrialStart(perception, drives, progress=progress)
 
     def step(self, policy: int) -> StepOutcome:
@@ -109,6 +111,7 @@ FAULTS = [
     ("drive-nan", 1, "drive input 'light_on' = nan, not a finite number"),
     ("progress-inf", 1, "progress 'light_on' = inf, not a finite number"),
     ("nan", 0, "perception[0] ('light') = nan"),
+    ("gym-reset", 0, "a tuple, not a TrialStart or a StepOutcome"),
     ("raise", 1, "its step raised ZeroDivisionError: the lamp divided by zero"),
     ("raise", 0, "its reset raised ZeroDivisionError: the lamp divided by zero"),
 ]

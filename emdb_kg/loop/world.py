@@ -208,8 +208,8 @@ def _fits(world: World, seen: TrialStart | StepOutcome) -> bool:
     """Whether ``seen`` keeps the protocol: a handful of numpy reductions, no loop in Python
     (a NaN fails both comparisons; a sum of drive inputs is finite when each one is,
     unless finite ones overflow, which :func:`_refuse` then lets pass)."""
-    perception = seen.perception
     try:
+        perception = seen.perception
         return bool(
             perception.shape == (len(world.perception_names),)
             and perception.dtype.kind in "biuf"
@@ -224,10 +224,12 @@ def _fits(world: World, seen: TrialStart | StepOutcome) -> bool:
 
 def _refuse(world: World, seen: TrialStart | StepOutcome, where: str) -> None:
     """Raise WorldError naming the first value of ``seen`` that breaks the protocol."""
-    perception = seen.perception
+    perception = getattr(seen, "perception", None)
     names = world.perception_names
     problem = None
-    if not isinstance(perception, np.ndarray) or perception.dtype.kind not in "biuf":
+    if not isinstance(seen, TrialStart | StepOutcome):
+        problem = f"a {type(seen).__name__}, not a TrialStart or a StepOutcome"
+    elif not isinstance(perception, np.ndarray) or perception.dtype.kind not in "biuf":
         kind = getattr(perception, "dtype", type(perception).__name__)
         problem = f"a perception of {kind}, not a numpy array of numbers"
     elif perception.shape != (len(names),):
@@ -240,9 +242,10 @@ def _refuse(world: World, seen: TrialStart | StepOutcome, where: str) -> None:
         if outside.size:
             i = int(outside[0])
             problem = f"perception[{i}] ({names[i]!r}) = {_shown(perception[i])}, not in [0, 1]"
-    for kind, values in (("drive input", seen.drives), ("progress", seen.progress)):
+    for kind, field_name in (("drive input", "drives"), ("progress", "progress")):
         if problem is not None:
             break
+        values = getattr(seen, field_name)
         if not isinstance(values, Mapping):
             problem = f"{kind}s of {type(values).__name__}, not a mapping of missions to numbers"
             break
