@@ -420,7 +420,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--method",
         default="combined",
-        help="baseline, top-down, combined or lifelong (or an ablation: combined+links, ...)",
+        help="baseline, top-down, combined or lifelong (or an ablation: only-links, ...)",
     )
     r.add_argument("--runs", type=int, default=1, help="how many runs (seeds S, S+1, ...)")
     r.add_argument("--trials", type=int, default=750, help="trials per run (the paper: 750)")
@@ -512,7 +512,7 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--methods",
         default="baseline,top-down,combined,lifelong",
-        help="comma-separated methods (or ablations such as combined+fade)",
+        help="comma-separated methods (or ablations such as only-fade)",
     )
     rp.add_argument(
         "--redraw", action="store_true", help="redraw the figure and tables from the runs in OUT"

@@ -188,7 +188,7 @@ LIFELONG_MECHANISMS = ("links", "satisfied", "fade", "exploit")
 """The mechanisms ``lifelong`` adds to ``combined``, each a switch of ValueConfig."""
 
 ABLATIONS: dict[str, MethodConfig] = {
-    f"combined+{m}": MethodConfig(name=f"combined+{m}", value=ValueConfig(**{m: True}))
+    f"only-{m}": MethodConfig(name=f"only-{m}", value=ValueConfig(**{m: True}))
     for m in LIFELONG_MECHANISMS
 }
 """``combined`` with one of ``lifelong``'s mechanisms alone, to measure each apart."""

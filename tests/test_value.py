@@ -216,7 +216,7 @@ def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> Non
     and each ablation is combined with exactly one."""
     for name in PAPER_METHODS:
         assert not preset(name).value.any
-        assert fruit_shop_agent(preset(name), trials=1).values is None
+        assert fruit_shop_agent(preset(name), trials=100).values is None
     lifelong = METHODS["lifelong"]
     assert lifelong.replace(name="combined", value=ValueConfig()) == preset("combined")
     assert lifelong.value.links and lifelong.value.satisfied

@@ -193,7 +193,7 @@ def test_a_bad_world_fails_the_run_in_one_line(
     assert len(lines) == 1, err
     assert lines[0].startswith(f"emdb-kg: error: {_where(step)}") and said in lines[0]
     assert "Traceback" not in err
-    folder = out / "combined" / "run-0"
+    folder = out / "combined" / "seed-0"
     assert (folder / "FAILED").is_file()
     assert not (folder / "ltm.ttl").exists()
     kept = latest_checkpoint(folder)
@@ -237,7 +237,7 @@ def test_a_world_module_that_raises_at_import_fails_the_run(
     code = main(["run", *how, "--trials", "2", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2, err
-    folder = out / "combined" / "run-0"
+    folder = out / "combined" / "seed-0"
     log = folder / "error.log"
     assert _errors(err) == [
         f"emdb-kg: error: {said}RuntimeError: no bulb in the lamp (its traceback: {log})"
@@ -257,7 +257,7 @@ def test_a_world_factory_that_raises_fails_the_run(
     code = main(["run", "--world", "lamp", "--world-option", "fault=factory", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2, err
-    log = out / "combined" / "run-0" / "error.log"
+    log = out / "combined" / "seed-0" / "error.log"
     assert _errors(err) == [
         "emdb-kg: error: world 'lamp' raised as it was made: ValueError: no lamp today "
         f"(its traceback: {log})"
@@ -273,7 +273,7 @@ def test_a_run_that_succeeds_clears_an_earlier_failure(
     out = tmp_path / "out"
     command = ["run", "--world", "lamp", "--trials", "4", "--out", str(out)]
     assert main([*command, "--world-option", "fault=raise"]) == 2
-    folder = out / "combined" / "run-0"
+    folder = out / "combined" / "seed-0"
     assert (folder / "error.log").is_file()
     assert main(command) == 0, capsys.readouterr().err
     assert not (folder / "FAILED").exists() and not (folder / "error.log").exists()
