@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import pyoxigraph as ox
-from rdflib import RDF, Graph, URIRef
+from rdflib import Graph, URIRef
 from rdflib import Literal as RDFLiteral
 from rdflib.plugins.sparql import prepareQuery
 from rdflib.term import Identifier, Node
@@ -17,14 +17,21 @@ from rdflib.term import Identifier, Node
 from emdb_kg.errors import QueryError, StoreError
 from emdb_kg.memory.base import STORE_ERRORS, MemoryBase, guard
 from emdb_kg.memory.limits import MAX_NESTING, too_deep
-from emdb_kg.memory.oxterms import from_ox, to_ox
-from emdb_kg.memory.resources import ontology_graph, query_text, shapes_graph
+from emdb_kg.memory.oxterms import from_ox, to_ox, to_quads
+from emdb_kg.memory.resources import query_text
+from emdb_kg.memory.shacl import validate as shacl_validate
+from emdb_kg.memory.shacl import with_ontology
 from emdb_kg.memory.terms import normal
 from emdb_kg.memory.vocab import EMDB, EMDB_IRI
 
 __all__ = ["QueryMethods", "QueryResult", "ValidationReport"]
 
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+_EMDB_TERMS = f"""SELECT DISTINCT ?term WHERE {{
+  {{ ?s ?term ?o }} UNION {{ ?s a ?term }}
+  FILTER(isIRI(?term) && STRSTARTS(STR(?term), "{EMDB_IRI}"))
+}}"""
+"""The e-MDB IRIs a memory uses as predicates or classes (each must be in the ontology)."""
 
 
 @dataclass(frozen=True)
@@ -192,37 +199,37 @@ class QueryMethods(MemoryBase):
         self._changed()  # an update may change anything
 
     def validate(self) -> ValidationReport:
-        """Check the graph against ``ontology/shapes.ttl`` (SHACL, with the ontology's classes)."""
-        import pyshacl
+        """Check the graph against ``ontology/shapes.ttl`` (SHACL, with the ontology's classes).
 
-        data = self.graph
-        if self._remote:
-            data = Graph()
-            data += self.graph
+        Each constraint is one SPARQL query on Oxigraph (:mod:`emdb_kg.memory.shacl`), over
+        a copy of the memory beside the ontology, whatever the backend; e-MDB terms that the
+        ontology does not define fail it too.
+        """
         with guard(self._remote, "cannot read the store"):
-            conforms, results, text = pyshacl.validate(
-                data,
-                shacl_graph=shapes_graph(),
-                ont_graph=ontology_graph(),
-                inference="none",
-                abort_on_first=False,
-            )
-            used = set(data.predicates()) | set(data.objects(None, RDF.type))
+            if self._ox is not None:
+                self._flush()
+                graph = self._ox_graph
+                store = with_ontology(self._ox.quads_for_pattern(None, None, None, graph))
+            else:
+                graph = ox.NamedNode(self._prefix)
+                store = with_ontology(to_quads(self.graph, graph))
+        found = shacl_validate(store, graph)
+        used = store.query(_EMDB_TERMS, default_graph=graph)
+        assert isinstance(used, ox.QuerySolutions)
         known = set(EMDB.__annotations__)
         unknown = tuple(
             sorted(
-                str(t)
-                for t in used
-                if isinstance(t, URIRef)
-                and str(t).startswith(EMDB_IRI)
-                and str(t)[len(EMDB_IRI) :] not in known
+                term
+                for (named,) in used
+                if (term := named.value)[len(EMDB_IRI) :] not in known  # type: ignore[union-attr]
             )
         )
+        text = found.text
         if unknown:
             lines = "\n".join(f"Unknown e-MDB term: {term}" for term in unknown)
             text = (
                 f"{text}\n{lines}"
-                if not conforms
+                if not found.conforms
                 else f"Validation Report\nConforms: False\n{lines}"
             )
-        return ValidationReport(bool(conforms) and not unknown, str(text), results, unknown)
+        return ValidationReport(found.conforms and not unknown, text, found.results, unknown)
