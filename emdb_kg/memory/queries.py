@@ -218,11 +218,7 @@ class QueryMethods(MemoryBase):
         assert isinstance(used, ox.QuerySolutions)
         known = set(EMDB.__annotations__)
         unknown = tuple(
-            sorted(
-                term
-                for (named,) in used
-                if (term := named.value)[len(EMDB_IRI) :] not in known  # type: ignore[union-attr]
-            )
+            sorted(term for (named,) in used if (term := named.value)[len(EMDB_IRI) :] not in known)
         )
         text = found.text
         if unknown:
