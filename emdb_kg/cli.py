@@ -9,6 +9,7 @@ exit code 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
@@ -21,8 +22,8 @@ from pathlib import Path
 from rdflib import Literal, URIRef
 from rdflib.term import Node
 
-from emdb_kg import __version__
-from emdb_kg.errors import ConfigError, EmdbError, InputError, QueryError
+from emdb_kg import __version__, durable
+from emdb_kg.errors import ConfigError, EmdbError, InputError, OutputError, QueryError
 from emdb_kg.memory import BACKENDS, LongTermMemory, QueryResult
 from emdb_kg.memory.oxterms import check_iri
 
@@ -189,35 +190,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from emdb_kg.config import load_config, preset
-    from emdb_kg.runs.experiments import resume_run, run_one, write_run
+    from emdb_kg.runs.experiments import resume_run, run_is_written, run_one, write_run
 
     if args.runs < 1 or args.trials < 1:
         raise ConfigError("--runs and --trials must be at least 1")
     if args.checkpoint_every < 0:
         raise ConfigError("--checkpoint-every must be >= 0")
     if args.resume:
-        folder = Path(args.resume)
+        given = Path(args.resume)
+        # given a checkpoint: its run is two levels up
+        folder = given.parent.parent if (given / "manifest.json").is_file() else given
         with tqdm(unit="trial", desc="resume") as bar:
             try:
                 result = resume_run(
-                    folder,
+                    given,
                     progress=lambda _r: bar.update(1),
                     checkpoint_every=args.checkpoint_every,
                     ltm=_run_memory(args, "resumed") if args.store == "sparql" else None,
+                    world_modules=tuple(args.world_module),
                 )
+                if not run_is_written(result, folder):  # a complete run is read, not rewritten
+                    write_run(result, folder)
+                durable.remove(folder / "FAILED")
             except EmdbError:
                 _mark_failed(folder)
                 raise
-            if (folder / "manifest.json").is_file():
-                folder = folder.parent.parent
-            write_run(result, folder)
             _report(bar, f"resumed {folder}", result, folder)
         return 0
     config = load_config(args.config, base=args.method) if args.config else preset(args.method)
     options = dict(_option(text) for text in args.world_option)
     if args.curriculum is not None:
         options["curriculum"] = args.curriculum
-    out = Path(args.out)
+    out = durable.check_writable(args.out)  # before the first trial, not at the first write
     with tqdm(total=args.runs * args.trials, unit="trial", desc=config.name) as bar:
         for k in range(args.runs):
             seed = args.seed + k
@@ -236,11 +240,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     checkpoint_every=args.checkpoint_every,
                     from_memory=args.from_memory,
                 )
+                write_run(result, folder)
             except EmdbError:
                 _mark_failed(folder)
                 raise
-            write_run(result, folder)
-            (folder / "FAILED").unlink(missing_ok=True)
             _report(bar, f"{config.name} run {k} (seed {seed})", result, folder)
     return 0
 
@@ -263,10 +266,12 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
 
 
 def _mark_failed(folder: Path) -> None:
-    """Leave a visible marker in a run folder whose run stopped on an error."""
+    """Leave a visible marker in a run folder whose run stopped on an error, if the disk
+    lets it be written (the error itself is what the user reads)."""
     if folder.is_dir():
         error = sys.exc_info()[1]
-        (folder / "FAILED").write_text(f"{error}\n", encoding="utf-8")
+        with contextlib.suppress(OutputError):
+            durable.write_text(folder / "FAILED", f"{error}\n")
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:

@@ -11,6 +11,7 @@ __all__ = [
     "ConfigError",
     "EmdbError",
     "InputError",
+    "OutputError",
     "QueryError",
     "StoreError",
 ]
@@ -22,6 +23,10 @@ class EmdbError(Exception):
 
 class InputError(EmdbError):
     """A file the user gave is missing, unreadable or malformed."""
+
+
+class OutputError(EmdbError):
+    """A file or folder cannot be written: a full disk, a read-only one, no permission."""
 
 
 class QueryError(EmdbError):

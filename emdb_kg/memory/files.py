@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import Self
 
 import pyoxigraph as ox
 from rdflib import RDF
 
+from emdb_kg import durable
 from emdb_kg.errors import InputError
 from emdb_kg.memory.base import RUN_ID, MemoryBase, check_run_id, guard
 from emdb_kg.memory.limits import MAX_NESTING, too_deep
@@ -31,8 +31,9 @@ class FileMethods(MemoryBase):
 
         Oxigraph's writer (exact for ``xsd:double``, where rdflib's rounds to 7
         digits) writes to a temporary file beside ``path``, which is then
-        renamed over it, so an interrupted save never leaves a half-written
-        file where the old one was.
+        renamed over it (:func:`emdb_kg.durable.writing`), so an interrupted
+        save never leaves a half-written file where the old one was; a disk
+        error is an OutputError naming ``path``.
         """
         target = Path(path)
         fmt = _format_of(target)
@@ -43,18 +44,8 @@ class FileMethods(MemoryBase):
             else:  # a copy in an Oxigraph store, for its writer
                 store, graph = ox.Store(), ox.DefaultGraph()
                 store.extend(to_quads(list(self.graph), graph))
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "wb") as handle:
-                store.dump(handle, _OX_RDF[fmt], from_graph=graph, prefixes=prefixes)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would hide the memory from others
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with durable.writing(target) as handle:
+            store.dump(handle, _OX_RDF[fmt], from_graph=graph, prefixes=prefixes)
         return target
 
     @classmethod
@@ -114,12 +105,6 @@ class FileMethods(MemoryBase):
                 memory._commit()
         memory._changed()
         return memory
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _format_of(path: Path) -> str:

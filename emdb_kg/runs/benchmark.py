@@ -42,6 +42,7 @@ Writes into the output folder:
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import platform
@@ -53,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from emdb_kg import durable
 from emdb_kg.config import preset
 from emdb_kg.errors import ConfigError, InputError
 from emdb_kg.loop.world import World
@@ -185,9 +187,8 @@ def _run_emdb(
     write_run(result, folder)
     from emdb_kg.viz import goal_tree_html
 
-    goal_tree_html(
-        result.memory, folder / "goal-tree.html", title=f"{method}, seed {seed}: {world.label}"
-    )
+    with durable.written_at(folder / "goal-tree.html") as page:
+        goal_tree_html(result.memory, page, title=f"{method}, seed {seed}: {world.label}")
     goals = None
     known_subgoals = getattr(world, "known_subgoals", None)
     if result.bank is not None:
@@ -245,8 +246,7 @@ def run_benchmark(
     """
     from tqdm import tqdm
 
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = durable.check_writable(out)  # before the first run, not at the first write
     if any(m in PEER_METHODS for m in config.methods):
         try:
             import stable_baselines3  # noqa: F401
@@ -294,22 +294,22 @@ def run_benchmark(
     order = {(m, s): i for i, (m, _, s, _) in enumerate(jobs)}
     series.sort(key=lambda r: order[(r.method, r.seed)])
     table = summarize(series, config, _build(config).policy_names)
-    (folder / "table.json").write_text(json.dumps(table, indent=2) + "\n", encoding="utf-8")
-    (folder / "table.md").write_text(_markdown(table), encoding="utf-8")
+    durable.write_text(folder / "table.json", json.dumps(table, indent=2) + "\n")
+    durable.write_text(folder / "table.md", _markdown(table))
     plot_curves(series, folder / "curves.png", config=config)
     return table
 
 
 def _write_episodes(run: RunSeries, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
     names = [f.name for f in fields(Episode) if f.name != "uses"]
-    with path.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(["episode", *names, "uses"])
-        for i, episode in enumerate(run.episodes, start=1):
-            row = asdict(episode)
-            uses = " ".join(f"{p}:{n}" for p, n in sorted(episode.uses.items()))
-            writer.writerow([i, *("" if row[n] is None else int(row[n]) for n in names), uses])
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer)
+    writer.writerow(["episode", *names, "uses"])
+    for i, episode in enumerate(run.episodes, start=1):
+        row = asdict(episode)
+        uses = " ".join(f"{p}:{n}" for p, n in sorted(episode.uses.items()))
+        writer.writerow([i, *("" if row[n] is None else int(row[n]) for n in names), uses])
+    durable.write_text(path, buffer.getvalue())
 
 
 def read_episodes(path: Path, method: str, seed: int) -> RunSeries:
@@ -632,6 +632,6 @@ def plot_curves(series: Sequence[RunSeries], path: Path, *, config: BenchmarkCon
         fontsize=11,
     )
     figure.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path)
+    with durable.written_at(path) as target:
+        figure.savefig(target)
     return path

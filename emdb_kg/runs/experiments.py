@@ -6,12 +6,20 @@ iterations in the fruit shop and reports the iterations per trial.
 (:mod:`emdb_kg.runs.worlds`) or a World object; :func:`write_run` stores it as
 ``ltm.ttl`` (the memory) and ``trials.csv``
 (``trial,phase,iterations,success,optimal_steps``).
+
+A run folder never shows an earlier run's files as this one's: a run started
+into it first writes a ``run.json`` that says ``"status": "running"``, then
+removes the earlier memory, series, ``FAILED`` and checkpoints; ``run.json``
+says ``"complete"`` only once the memory and the series are written. Every
+file goes through :mod:`emdb_kg.durable` (atomic, durable, one line on a disk
+error).
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import sys
 import time
@@ -20,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar, get_type_hints
 
+from emdb_kg import durable
 from emdb_kg.config import MethodConfig
 from emdb_kg.errors import ConfigError, InputError
 from emdb_kg.loop.agent import Agent, TrialRecord
@@ -36,6 +45,7 @@ __all__ = [
     "read_run_seconds",
     "read_trials",
     "resume_run",
+    "run_is_written",
     "run_one",
     "write_run",
     "write_trials",
@@ -122,7 +132,23 @@ def run_one(
     agent = Agent(config, world, seed=seed, ltm=ltm, run_id=run_id or f"{config.name}-{seed}")
     if earlier is not None:
         agent.adopt_memory(earlier.bank, iteration=int(earlier.state["agent"]["iteration"]))
+    if folder is not None:
+        _start_folder(Path(folder), {"method": config.name, "seed": seed, "trials": trials})
     return _run(agent, trials, spec, progress, folder, checkpoint_every, keep_checkpoints, stop)
+
+
+def _start_folder(folder: Path, facts: dict[str, Any]) -> None:
+    """Make ``folder`` this run's: ``run.json`` says running, the earlier run's files go."""
+    durable.make_folder(folder)
+    durable.remove_leftovers(folder)
+    durable.remove_leftovers(folder / "checkpoints")
+    durable.write_text(folder / "run.json", _facts_text({**facts, "status": "running"}))
+    for name in ("FAILED", "ltm.ttl", "trials.csv", "checkpoints"):
+        durable.remove(folder / name)
+
+
+def _facts_text(facts: dict[str, Any]) -> str:
+    return json.dumps(facts, indent=1) + "\n"
 
 
 def _check_fits(state: dict[str, Any], world: World, source: str | Path) -> None:
@@ -147,13 +173,17 @@ def resume_run(
     keep_checkpoints: int = KEEP,
     ltm: LongTermMemory | None = None,
     world: World | None = None,
+    world_modules: Sequence[str] = (),
     warn: Callable[[str], None] | None = None,
 ) -> RunResult:
     """Continue the run whose checkpoints are in ``folder`` from its newest good checkpoint.
 
     The remaining trials are exactly those an uninterrupted run would have had.
     ``ltm`` (an empty memory on another store) receives the checkpoint's graph;
-    ``world`` is needed only when the run's world was given as an object.
+    ``world`` is needed only when the run's world was given as an object. The
+    modules the checkpoint's world needs are imported only if ``world_modules``
+    names them (a checkpoint is data: it never chooses code to run). A run that
+    is complete already is read back, and nothing is written.
     """
     checkpoint = latest_checkpoint(folder, warn=warn or _warn)
     if checkpoint is None:
@@ -168,14 +198,30 @@ def resume_run(
     if world is None:
         if spec is None:
             raise InputError(f"the run in {folder} lived in a world given as an object: pass it")
+        unnamed = [m for m in spec.modules if m not in world_modules]
+        if unnamed:
+            raise InputError(
+                f"the run in {folder} needs the world modules {', '.join(unnamed)}; "
+                "a checkpoint never imports code: name them again with --world-module"
+            )
         world = spec.build(trials)
     memory = _load_memory(checkpoint, ltm, run_id=str(state["run_id"]))
     agent = Agent(config, world, seed=int(state["seed"]), ltm=memory)
-    agent.load_state_dict(state, checkpoint.bank)
+    try:
+        agent.load_state_dict(state, checkpoint.bank)
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as exc:
+        raise InputError(
+            f"checkpoint {checkpoint.folder.name}: its state does not load "
+            f"({type(exc).__name__}: {exc})"
+        ) from exc
     agent.records = read_trials(checkpoint.trials_file)
     run_folder = Path(folder)
     if (run_folder / "manifest.json").is_file():  # given a checkpoint: its run is two levels up
         run_folder = run_folder.parent.parent
+    if agent.trial >= trials:  # complete: read back, write nothing
+        return _run(agent, trials, spec, progress, None, 0, keep_checkpoints)
+    durable.remove_leftovers(run_folder)
+    durable.remove_leftovers(run_folder / "checkpoints")
     return _run(agent, trials, spec, progress, run_folder, checkpoint_every, keep_checkpoints)
 
 
@@ -257,35 +303,64 @@ class _StopRun(Exception):  # noqa: N818 - a signal to stop, not an error
 
 def write_trials(records: Sequence[TrialRecord], path: str | Path) -> Path:
     """Write trial records as CSV (``trial,phase,iterations,success,optimal_steps``)."""
-    target = Path(path)
-    tmp = target.with_name(f".{target.name}.tmp")
-    with tmp.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(TRIAL_COLUMNS)
-        for r in records:
-            optimum = "" if r.optimal_steps is None else r.optimal_steps
-            writer.writerow([r.trial, r.phase, r.iterations, int(r.success), optimum])
-    tmp.replace(target)
-    return target
+    return durable.write_text(path, _trials_text(records))
+
+
+def _trials_text(records: Sequence[TrialRecord]) -> str:
+    buffer = io.StringIO(newline="")
+    writer = csv.writer(buffer)
+    writer.writerow(TRIAL_COLUMNS)
+    for r in records:
+        optimum = "" if r.optimal_steps is None else r.optimal_steps
+        writer.writerow([r.trial, r.phase, r.iterations, int(r.success), optimum])
+    return buffer.getvalue()
 
 
 def write_run(result: RunResult, folder: str | Path) -> Path:
-    """Write ``ltm.ttl``, ``trials.csv`` and ``run.json`` (method, seed, length, iterations
-    and the run's own wall time, null when unknown) of a run into ``folder``."""
-    out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
+    """Write ``ltm.ttl``, ``trials.csv`` and ``run.json`` (method, seed, length, iterations,
+    the run's own wall time, null when unknown, and ``"status": "complete"``) of a run
+    into ``folder``; ``run.json`` says ``"running"`` until the other two are written."""
+    out = durable.make_folder(folder)
+    facts = {"method": result.method, "seed": result.seed, "trials": len(result.trials)}
+    if _read_facts(out).get("status") != "running":
+        durable.write_text(out / "run.json", _facts_text({**facts, "status": "running"}))
     result.memory.save(out / "ltm.ttl")
     write_trials(result.trials, out / "trials.csv")
     seconds = None if result.seconds != result.seconds else round(result.seconds, 3)  # nan
-    facts = {
-        "method": result.method,
-        "seed": result.seed,
-        "trials": len(result.trials),
-        "iterations": result.iterations,
-        "seconds": seconds,
-    }
-    (out / "run.json").write_text(json.dumps(facts, indent=1) + "\n", encoding="utf-8")
+    facts.update(iterations=result.iterations, seconds=seconds, status="complete")
+    durable.write_text(out / "run.json", _facts_text(facts))
     return out
+
+
+def run_is_written(result: RunResult, folder: str | Path) -> bool:
+    """Whether ``folder`` holds ``result`` written completely already (its series, its
+    memory and a ``run.json`` of the same run that is not ``running``)."""
+    out = Path(folder)
+    facts = _read_facts(out)
+    same = (facts.get("method"), facts.get("seed"), facts.get("trials")) == (
+        result.method,
+        result.seed,
+        len(result.trials),
+    )
+    try:
+        series = (out / "trials.csv").read_bytes()
+    except OSError:
+        return False
+    return (
+        same
+        and facts.get("status", "complete") == "complete"
+        and series == _trials_text(result.trials).encode("utf-8")
+        and (out / "ltm.ttl").is_file()
+    )
+
+
+def _read_facts(folder: Path) -> dict[str, Any]:
+    """``run.json`` of ``folder`` ({} when it is missing or unreadable)."""
+    try:
+        facts = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return facts if isinstance(facts, dict) else {}
 
 
 def read_run_seconds(folder: str | Path) -> float | None:
@@ -321,16 +396,19 @@ def _dataclass_from_dict(cls: type[_D], data: dict[str, Any]) -> _D:
 
 
 def read_trials(path: str | Path) -> list[TrialRecord]:
-    """Read a ``trials.csv`` written by :func:`write_run`."""
+    """Read a ``trials.csv`` written by :func:`write_run`; a malformed one is InputError."""
     with Path(path).open(newline="", encoding="utf-8") as handle:
         rows: Sequence[dict[str, str]] = list(csv.DictReader(handle))
-    return [
-        TrialRecord(
-            int(row["trial"]),
-            int(row["phase"]),
-            int(row["iterations"]),
-            row["success"] == "1",
-            int(row["optimal_steps"]) if row["optimal_steps"] else None,
-        )
-        for row in rows
-    ]
+    try:
+        return [
+            TrialRecord(
+                int(row["trial"]),
+                int(row["phase"]),
+                int(row["iterations"]),
+                row["success"] == "1",
+                int(row["optimal_steps"]) if row["optimal_steps"] else None,
+            )
+            for row in rows
+        ]
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{path} is not a series of trials ({type(exc).__name__}: {exc})") from exc

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from emdb_kg import durable
 from emdb_kg.errors import ConfigError
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.runs.experiments import run_one, write_run
@@ -204,8 +205,7 @@ def reproduce(
     unknown = [m for m in methods if m not in METHOD_ORDER]
     if unknown:
         raise ConfigError(f"unknown method {unknown[0]!r}; choose from {', '.join(METHOD_ORDER)}")
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
+    folder = durable.check_writable(out)  # before the first run, not at the first write
     workers = workers if workers is not None else max(1, min(os.cpu_count() or 1, 2))
     tasks = [(m, k, seed + k, trials, str(folder)) for m in methods for k in range(runs)]
     start = time.perf_counter()
@@ -233,32 +233,32 @@ def reproduce(
         "smoothing_window": SMOOTHING,
         "paper": {"baseline": 4, "combined": 5, "top-down": 11},
     }
-    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    durable.write_text(folder / "summary.json", json.dumps(summary, indent=2) + "\n")
 
     phases = results[0].phases if results else []
     optima = [o for rs in by_method.values() for r in rs for o in r.optimal if o is not None]
-    learning_curve(
-        {
-            m: np.array([r.iterations for r in sorted(rs, key=lambda r: r.index)])
-            for m, rs in by_method.items()
-        },
-        folder / "figure4.png",
-        window=SMOOTHING,
-        phase_ends=[t for t in range(1, len(phases)) if phases[t] != phases[t - 1]],
-        floor=float(np.mean(optima)) if optima else None,
-        title=f"Iterations per trial ({runs} runs x {trials} trials per method)",
-    )
+    with durable.written_at(folder / "figure4.png") as figure:
+        learning_curve(
+            {
+                m: np.array([r.iterations for r in sorted(rs, key=lambda r: r.index)])
+                for m, rs in by_method.items()
+            },
+            figure,
+            window=SMOOTHING,
+            phase_ends=[t for t in range(1, len(phases)) if phases[t] != phases[t - 1]],
+            floor=float(np.mean(optima)) if optima else None,
+            title=f"Iterations per trial ({runs} runs x {trials} trials per method)",
+        )
     memories = {}
     for method, rs in by_method.items():
         chosen = _representative(rs)
         ltm = LongTermMemory.load(Path(chosen.folder) / "ltm.ttl")
-        goal_tree_html(
-            ltm,
-            folder / f"goal-tree-{method}.html",
-            title=f"Goal tree: {method}, run {chosen.index} (seed {chosen.seed})",
-        )
+        with durable.written_at(folder / f"goal-tree-{method}.html") as page:
+            goal_tree_html(
+                ltm, page, title=f"Goal tree: {method}, run {chosen.index} (seed {chosen.seed})"
+            )
         if method != "baseline":
             memories[f"{method} (run {chosen.index}, seed {chosen.seed})"] = ltm
     if memories:
-        (folder / "table2.md").write_text(table2(memories), encoding="utf-8")
+        durable.write_text(folder / "table2.md", table2(memories))
     return summary
