@@ -103,10 +103,13 @@ def _discard(tmp: Path) -> None:
 def writing(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
     """A file to write into; when the block ends, its content becomes ``path`` durably.
 
-    If the block (or the disk) fails, ``path`` keeps what it held before.
+    If the block (or the disk) fails, ``path`` keeps what it held before. In
+    a folder of :func:`new_folder` (temporary itself, published by its own
+    rename) the file is written in place and ``fsync``-ed, with no rename.
     """
     target = Path(path)
-    tmp = temp_path(target)
+    staged = bool(_TEMP.match(target.parent.name)) and _owner(target.parent.name) == os.getpid()
+    tmp = target if staged else temp_path(target)
     with _reported(target):
         make_folder(target.parent)
         try:
@@ -117,7 +120,8 @@ def writing(path: str | os.PathLike[str]) -> Iterator[BinaryIO]:
                 handle.flush()
                 _at("fsync", tmp)
                 os.fsync(handle.fileno())
-            _publish(tmp, target)
+            if not staged:
+                _publish(tmp, target)
         except BaseException:
             _discard(tmp)
             raise
@@ -166,8 +170,9 @@ def new_folder(path: str | os.PathLike[str]) -> Iterator[Path]:
     """A temporary folder to fill; when the block ends it becomes ``path``, which must
     not exist yet, in one rename.
 
-    Fill it with :func:`write_bytes` and its kin (their files are durable when
-    written); the folder is ``fsync``-ed before the rename and its parent after.
+    Fill it with :func:`write_bytes` and its kin (they write straight into it
+    and ``fsync`` each file); the folder is ``fsync``-ed before the rename and
+    its parent after.
     If the block fails, the temporary folder is removed and ``path`` never appears.
     """
     target = Path(path)

@@ -218,10 +218,10 @@ def resume_run(
     run_folder = Path(folder)
     if (run_folder / "manifest.json").is_file():  # given a checkpoint: its run is two levels up
         run_folder = run_folder.parent.parent
-    if agent.trial >= trials:  # complete: read back, write nothing
-        return _run(agent, trials, spec, progress, None, 0, keep_checkpoints)
     durable.remove_leftovers(run_folder)
     durable.remove_leftovers(run_folder / "checkpoints")
+    if agent.trial >= trials:  # complete: read back, write nothing
+        return _run(agent, trials, spec, progress, None, 0, keep_checkpoints)
     return _run(agent, trials, spec, progress, run_folder, checkpoint_every, keep_checkpoints)
 
 
