@@ -9,6 +9,7 @@ exit code 1.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import json
@@ -23,8 +24,16 @@ from pathlib import Path
 from rdflib import Literal, URIRef
 from rdflib.term import Node
 
-from emdb_kg import __version__
-from emdb_kg.errors import BusyError, ConfigError, EmdbError, InputError, QueryError, WorldError
+from emdb_kg import __version__, durable
+from emdb_kg.errors import (
+    BusyError,
+    ConfigError,
+    EmdbError,
+    InputError,
+    OutputError,
+    QueryError,
+    WorldError,
+)
 from emdb_kg.memory import BACKENDS, LongTermMemory, QueryResult
 from emdb_kg.memory.oxterms import check_iri
 from emdb_kg.runs.pool import BACKENDS as RUN_BACKENDS
@@ -199,7 +208,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from emdb_kg.config import load_config, preset
-    from emdb_kg.runs.experiments import resume_run, run_one, write_run
+    from emdb_kg.runs.experiments import resume_run, run_is_written, run_one, write_run
     from emdb_kg.runs.ownership import RunLock, new_run_id, run_folder
 
     if args.runs < 1 or args.trials < 1:
@@ -208,6 +217,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise ConfigError("--checkpoint-every must be >= 0")
     if args.resume:
         given = Path(args.resume)
+        # given a checkpoint: its run is two levels up
         folder = given.parent.parent if (given / "manifest.json").is_file() else given
         if not folder.is_dir():
             raise InputError(f"no usable checkpoint in {given}")
@@ -224,18 +234,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
                     progress=lambda _r: bar.update(1),
                     checkpoint_every=args.checkpoint_every,
                     open_memory=open_memory if args.store == "sparql" else None,
+                    world_modules=tuple(args.world_module),
                 )
+                if not run_is_written(result, folder):  # a complete run is read, not rewritten
+                    write_run(result, folder)
+                durable.remove(folder / "FAILED")
+                durable.remove(folder / "error.log")
             except EmdbError:
                 _mark_failed(folder)
                 raise
-            write_run(result, folder)
             _report(bar, f"resumed {folder}", result, folder)
         return 0
     config = load_config(args.config, base=args.method) if args.config else preset(args.method)
     options = dict(_option(text) for text in args.world_option)
     if args.curriculum is not None:
         options["curriculum"] = args.curriculum
-    out = Path(args.out)
+    out = durable.check_writable(args.out)  # before the first trial, not at the first write
     with tqdm(total=args.runs * args.trials, unit="trial", desc=config.name) as bar:
         for k in range(args.runs):
             seed = args.seed + k
@@ -259,12 +273,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
                         from_memory=args.from_memory,
                         identity=identity,
                     )
+                    write_run(result, folder)
                 except EmdbError:
                     _mark_failed(folder)
                     raise
-                write_run(result, folder)
-                (folder / "FAILED").unlink(missing_ok=True)
-                (folder / "error.log").unlink(missing_ok=True)  # an earlier failure's
+                durable.remove(folder / "FAILED")
+                durable.remove(folder / "error.log")  # an earlier failure's
             _report(bar, f"{config.name} run {k} (seed {seed})", result, folder)
     return 0
 
@@ -287,14 +301,16 @@ def _cmd_worlds(args: argparse.Namespace) -> int:
 
 
 def _mark_failed(folder: Path) -> None:
-    """Leave a visible marker in a run folder whose run stopped on an error (not one that
-    was refused a graph another run holds: it never started)."""
+    """Leave a visible marker in a run folder whose run stopped on an error, if the disk
+    lets it be written (the error itself is what the user reads); not in one that was
+    refused a graph another run holds: it never started."""
     error = sys.exc_info()[1]
     if isinstance(error, BusyError):
         return
     _log_world_error(folder, error)
     if folder.is_dir():
-        (folder / "FAILED").write_text(f"{error}\n", encoding="utf-8")
+        with contextlib.suppress(OutputError):
+            durable.write_text(folder / "FAILED", f"{error}\n")
 
 
 def _log_world_error(folder: Path, error: BaseException | None) -> None:
@@ -305,9 +321,9 @@ def _log_world_error(folder: Path, error: BaseException | None) -> None:
         return
     log = folder / "error.log"
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        log.write_text("".join(traceback.format_exception(error)), encoding="utf-8")
-    except OSError:
+        durable.make_folder(folder)
+        durable.write_text(log, "".join(traceback.format_exception(error)))
+    except OutputError:
         return
     error.log = log
 
