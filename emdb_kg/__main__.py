@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
+from emdb_kg.cli import console_main
 
-from emdb_kg.cli import main
-
-sys.exit(main())
+console_main()

@@ -17,16 +17,19 @@ import re
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import NoReturn
 
 from rdflib import Literal, URIRef
 from rdflib.term import Node
 
 from emdb_kg import __version__
+from emdb_kg.abandon import abandonable, leave
 from emdb_kg.errors import ConfigError, EmdbError, InputError, QueryError
 from emdb_kg.memory import BACKENDS, LongTermMemory, QueryResult
 from emdb_kg.memory.oxterms import check_iri
+from emdb_kg.memory.remote import DEFAULT_RETRIES, DEFAULT_TIMEOUT
 
-__all__ = ["main", "parse_binding"]
+__all__ = ["console_main", "main", "parse_binding"]
 
 _VAR = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _INT = re.compile(r"^[+-]?\d+$")
@@ -128,9 +131,15 @@ def _load(args: argparse.Namespace) -> LongTermMemory:
 
 
 def _cmd_query(args: argparse.Namespace) -> int:
+    if args.timeout < 0:
+        raise ConfigError("--timeout must be >= 0 seconds (0: no limit)")
     memory = _load(args)
     bindings = dict(parse_binding(b, memory) for b in args.bind)
-    result = memory.query(args.query, **bindings)
+    result = abandonable(
+        lambda: memory.query(args.query, **bindings),
+        seconds=args.timeout or None,
+        what="the query",
+    )
     print(_render(result, args.format, memory))
     return 0
 
@@ -170,7 +179,13 @@ def _run_memory(args: argparse.Namespace, run_id: str) -> LongTermMemory | None:
     if args.store == "sparql":
         if not args.endpoint:
             raise ConfigError("--store sparql needs --endpoint URL")
-        return LongTermMemory("sparql", endpoint=args.endpoint, run_id=run_id)
+        return LongTermMemory(
+            "sparql",
+            endpoint=args.endpoint,
+            run_id=run_id,
+            timeout=args.store_timeout,
+            retries=args.store_retries,
+        )
     if args.endpoint:
         raise ConfigError("--endpoint goes with --store sparql")
     return LongTermMemory(args.store, run_id=run_id)
@@ -352,7 +367,7 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--backend", choices=[b for b in BACKENDS if b != "sparql"], default="oxigraph"
         )
-        p.set_defaults(handler=handler)
+        p.set_defaults(handler=handler, abandonable=True)  # Ctrl-C works inside Oxigraph
         return p
 
     q = file_command("query", "run a SPARQL query over a saved memory", _cmd_query)
@@ -367,6 +382,13 @@ def _parser() -> argparse.ArgumentParser:
         help="bind a query variable: <iri>, prefix:local, a number or a string",
     )
     q.add_argument("--format", choices=["table", "csv", "json"], default="table")
+    q.add_argument(
+        "--timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="give up on a query still running after S seconds (default 60; 0: no limit)",
+    )
     file_command("validate", "check a saved memory against the e-MDB SHACL shapes", _cmd_validate)
     file_command("info", "count a saved memory's nodes by class", _cmd_info)
 
@@ -432,6 +454,21 @@ def _parser() -> argparse.ArgumentParser:
     )
     r.add_argument(
         "--endpoint", default=None, metavar="URL", help="the SPARQL endpoint (--store sparql)"
+    )
+    r.add_argument(
+        "--store-timeout",
+        type=float,
+        default=DEFAULT_TIMEOUT,
+        metavar="S",
+        help=f"seconds a request to the endpoint may wait for it (default {DEFAULT_TIMEOUT:g})",
+    )
+    r.add_argument(
+        "--store-retries",
+        type=int,
+        default=DEFAULT_RETRIES,
+        metavar="N",
+        help="tries again a request the endpoint failed, with backoff, up to N times "
+        f"(default {DEFAULT_RETRIES})",
     )
     r.set_defaults(handler=_cmd_run)
 
@@ -501,6 +538,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse exits 2 on usage errors, 0 on --help
         return int(exc.code or 0)
     try:
+        if getattr(args, "abandonable", False):
+            return int(abandonable(lambda: args.handler(args)))
         return int(args.handler(args))
     except EmdbError as exc:
         print(f"emdb-kg: error: {exc}", file=sys.stderr)
@@ -510,5 +549,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> NoReturn:
+    """The ``emdb-kg`` program: :func:`main` on ``sys.argv``, then exit with its code (at
+    once if a query was abandoned, so Ctrl-C or ``--timeout`` end it within a second)."""
+    leave(main())
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console_main()

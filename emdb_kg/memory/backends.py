@@ -12,7 +12,8 @@ Three are built in:
     rdflib's pure-Python store: portable, and the reference engine in tests.
 ``sparql``
     any SPARQL 1.1 endpoint by URL (an Oxigraph server, Fuseki, GraphDB),
-    through rdflib's ``SPARQLUpdateStore``; the memory lives in one named graph.
+    through rdflib's ``SPARQLUpdateStore`` with timeouts and retries
+    (:class:`~emdb_kg.memory.remote.RemoteStore`); the memory lives in one named graph.
 
 How a memory then talks to the graph depends on its store, not on the name:
 a graph on an Oxigraph store gets Oxigraph's SPARQL engine and fast paths, a
@@ -22,7 +23,6 @@ a graph on an Oxigraph store gets Oxigraph's SPARQL engine and fast paths, a
 from __future__ import annotations
 
 import os
-import urllib.error
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +33,7 @@ from oxrdflib import OxigraphStore
 from rdflib import Graph, URIRef
 
 from emdb_kg.errors import ConfigError, StoreError
+from emdb_kg.memory.remote import DEFAULT_RETRIES, DEFAULT_TIMEOUT, RemoteStore
 
 __all__ = ["BACKENDS", "Opener", "StoreOptions", "opener_of", "register_backend"]
 
@@ -51,6 +52,10 @@ class StoreOptions:
     """An in-memory Oxigraph store that already holds the memory's graph (read by
     ``LongTermMemory.load``): an Oxigraph backend may take it as its store, any other
     ignores it and the memory is copied in."""
+    timeout: float = DEFAULT_TIMEOUT
+    """Seconds a request to a remote store may wait to connect, and then for each read."""
+    retries: int = DEFAULT_RETRIES
+    """How many times a remote store's failed request is tried again (with backoff)."""
 
 
 Opener = Callable[[StoreOptions], Graph]
@@ -142,20 +147,19 @@ def open_sparql(options: StoreOptions) -> Graph:
     """A SPARQL 1.1 endpoint; ``/query`` and ``/update`` are appended to its base URL
     unless the URL already names one of them."""
     _check(options, endpoint=True)
-    from rdflib.plugins.stores.sparqlstore import SPARQLUpdateStore
-
+    if not options.timeout > 0:
+        raise ConfigError(f"a store timeout must be more than 0 seconds, not {options.timeout}")
+    if options.retries < 0:
+        raise ConfigError(f"store retries must be 0 or more, not {options.retries}")
     base = str(options.endpoint).rstrip("/")
     for suffix in ("/query", "/update", "/sparql"):
         if base.endswith(suffix):
             base = base[: -len(suffix)]
-    store = SPARQLUpdateStore(
-        query_endpoint=f"{base}/query", update_endpoint=f"{base}/update", autocommit=False
+    store = RemoteStore(
+        f"{base}/query", f"{base}/update", timeout=options.timeout, retries=options.retries
     )
     graph = Graph(store=store, identifier=options.identifier, bind_namespaces="core")
-    try:
-        graph.query("ASK { ?s ?p ?o }")
-    except (urllib.error.URLError, OSError, ValueError) as exc:
-        raise StoreError(f"cannot reach the SPARQL endpoint {base}: {exc}") from exc
+    graph.query("ASK { ?s ?p ?o }")  # a StoreError naming the endpoint and the cause
     return graph
 
 

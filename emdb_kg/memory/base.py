@@ -27,6 +27,7 @@ from rdflib.term import Node
 from emdb_kg.errors import ConfigError, StoreError
 from emdb_kg.memory.backends import StoreOptions, opener_of
 from emdb_kg.memory.oxterms import graph_name, matching, to_ntriples, to_ox, to_quads
+from emdb_kg.memory.remote import DEFAULT_RETRIES, DEFAULT_TIMEOUT
 from emdb_kg.memory.terms import Pattern, Statement, Triple, as_term, normal
 from emdb_kg.memory.vocab import EMDB_IRI, RDF_TYPE, memory_namespace
 
@@ -91,8 +92,10 @@ class MemoryBase:
         path: str | os.PathLike[str] | None = None,
         endpoint: str | None = None,
         run_id: str = "run",
+        timeout: float = DEFAULT_TIMEOUT,
+        retries: int = DEFAULT_RETRIES,
     ) -> None:
-        self._setup(backend, run_id, path=path, endpoint=endpoint)
+        self._setup(backend, run_id, path=path, endpoint=endpoint, timeout=timeout, retries=retries)
 
     def _setup(
         self,
@@ -102,6 +105,8 @@ class MemoryBase:
         path: str | os.PathLike[str] | None = None,
         endpoint: str | None = None,
         preloaded: ox.Store | None = None,
+        timeout: float = DEFAULT_TIMEOUT,
+        retries: int = DEFAULT_RETRIES,
     ) -> None:
         """Open the store of ``backend`` for the run ``run_id`` (see :class:`StoreOptions`)."""
         opener = opener_of(backend)
@@ -114,7 +119,14 @@ class MemoryBase:
         self.structure_version = 0
         self._prepared: dict[str, Query] = {}  # parsed once for rdflib's own engine
         self._graph = opener(
-            StoreOptions(URIRef(str(self.ns)), path=path, endpoint=endpoint, preloaded=preloaded)
+            StoreOptions(
+                URIRef(str(self.ns)),
+                path=path,
+                endpoint=endpoint,
+                preloaded=preloaded,
+                timeout=timeout,
+                retries=retries,
+            )
         )
         self._graph.bind("emdb", EMDB_IRI)
         self._graph.bind("mem", str(self.ns))

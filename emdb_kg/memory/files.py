@@ -14,6 +14,7 @@ from emdb_kg.errors import InputError
 from emdb_kg.memory.base import RUN_ID, MemoryBase, check_run_id, guard
 from emdb_kg.memory.limits import MAX_NESTING, too_deep
 from emdb_kg.memory.oxterms import from_ox, to_quads
+from emdb_kg.memory.remote import DEFAULT_RETRIES, DEFAULT_TIMEOUT
 from emdb_kg.memory.vocab import MEMORY_BASE, memory_namespace
 
 __all__ = ["FileMethods"]
@@ -65,6 +66,8 @@ class FileMethods(MemoryBase):
         backend: str = "oxigraph",
         run_id: str | None = None,
         endpoint: str | None = None,
+        timeout: float = DEFAULT_TIMEOUT,
+        retries: int = DEFAULT_RETRIES,
     ) -> Self:
         """Read a memory saved by :meth:`save` (Turtle or N-Triples, by suffix).
 
@@ -72,7 +75,8 @@ class FileMethods(MemoryBase):
         before any memory's store is touched, so a bad file leaves nothing
         behind. On the ``oxigraph`` backend that store becomes the memory's
         store, so nothing is copied; other backends get a copy of its triples.
-        ``run_id`` defaults to the one in the file.
+        ``run_id`` defaults to the one in the file; ``endpoint``, ``timeout`` and
+        ``retries`` are those of :class:`~emdb_kg.memory.LongTermMemory`.
         """
         source = Path(path)
         fmt = _format_of(source)
@@ -100,7 +104,14 @@ class FileMethods(MemoryBase):
                 f"{source} holds a term this memory cannot store: a quoted triple (RDF-star)"
             )
         memory = cls.__new__(cls)
-        memory._setup(backend, found, endpoint=endpoint, preloaded=parsed)
+        memory._setup(
+            backend,
+            found,
+            endpoint=endpoint,
+            preloaded=parsed,
+            timeout=timeout,
+            retries=retries,
+        )
         if memory._ox is not parsed:  # the backend did not take the parsed store: copy it
             try:
                 triples = [

@@ -23,6 +23,10 @@ class LongTermMemory(NodeWriters, QueryMethods, FileMethods):
         run_id: names this memory's instances, which live under
             ``https://w3id.org/emdb-kg/memory/<run_id>/``; it also names the
             graph the memory lives in.
+        timeout: for ``sparql``, seconds a request may wait to connect, and then
+            for each read of the answer.
+        retries: for ``sparql``, how many times a failed request is tried again
+            (see :mod:`emdb_kg.memory.remote` for which failures are).
 
     Every node gets an IRI (no blank nodes, which remote stores refuse).
     ``version`` counts every write; ``structure_version`` only those that may

@@ -128,6 +128,8 @@ class QueryMethods(MemoryBase):
                     prepared = self._prepared[key] = prepareQuery(text)
                 return self.graph.query(prepared, initBindings=init)
             return self.graph.query(text, initBindings=init)
+        except StoreError:
+            raise
         except STORE_ERRORS as exc:
             raise StoreError(f"cannot reach the store: {exc}") from exc
         except ValueError as exc:
