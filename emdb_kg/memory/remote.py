@@ -27,6 +27,7 @@ from typing import Any
 from urllib.parse import urlencode
 
 import urllib3
+from rdflib.plugin import PluginException
 from rdflib.plugins.stores.sparqlstore import SPARQLUpdateStore
 from rdflib.query import Result
 from urllib3.exceptions import (
@@ -132,14 +133,15 @@ class RemoteStore(SPARQLUpdateStore):
             write=False,
         )
         kind = (answer.headers.get("Content-Type") or "").split(";")[0].strip()
+        said = f"the SPARQL endpoint {url} answered HTTP {answer.status} with {kind or 'no type'}"
         try:
             return Result.parse(BytesIO(answer.data), content_type=kind)
-        except Exception as exc:  # a parser's KeyError, PluginException, SAX error...
-            what = kind or "no content type"
-            detail = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        except PluginException as exc:  # no parser for that type: HTML, plain text...
+            raise StoreError(f"{said}, not SPARQL results") from exc
+        except Exception as exc:  # a parser's KeyError, SAX error...
+            detail = (str(exc).strip().splitlines() or [""])[0][:_SHOWN]
             raise StoreError(
-                f"the SPARQL endpoint {url} answered HTTP {answer.status} with {what} "
-                f"that is not SPARQL results ({type(exc).__name__}: {detail[:_SHOWN]})"
+                f"{said} that does not parse as SPARQL results ({type(exc).__name__}: {detail})"
             ) from exc
 
     def _update(self, update: str) -> None:
