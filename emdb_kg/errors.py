@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "ConfigError",
     "EmdbError",
+    "EndpointError",
     "InputError",
     "QueryError",
     "StoreError",
@@ -30,6 +31,11 @@ class QueryError(EmdbError):
 
 class StoreError(EmdbError):
     """The triple store cannot be opened, reached or written."""
+
+
+class EndpointError(StoreError):
+    """A SPARQL endpoint failed a request: unreachable, silent past the timeout, an error
+    status, or an answer that is not SPARQL results (the message names the endpoint)."""
 
 
 class ConfigError(EmdbError):

@@ -251,7 +251,9 @@ def test_a_run_whose_server_stalls_stops_with_failed_and_its_checkpoint(tmp_path
     assert run.returncode == 2, err[-2000:]
     lines = [line for line in err.splitlines() if line.startswith("emdb-kg:")]
     assert len(lines) == 1 and "Traceback" not in err
-    assert lines[0].startswith(f"emdb-kg: error: cannot reach the SPARQL endpoint {url}/")
+    doing, _, cause = lines[0].partition(": cannot reach the SPARQL endpoint ")
+    assert doing.startswith("emdb-kg: error: cannot ") and "the store" in doing  # read, write...
+    assert cause.startswith(f"{url}/")
     assert lines[0].endswith("no answer within 1 s")
     assert took < 15
     (failed,) = out.rglob("FAILED")

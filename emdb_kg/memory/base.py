@@ -24,7 +24,7 @@ from rdflib.plugins.sparql.sparql import Query
 from rdflib.plugins.stores.sparqlstore import SPARQLStore
 from rdflib.term import Node
 
-from emdb_kg.errors import ConfigError, StoreError
+from emdb_kg.errors import ConfigError, EndpointError, StoreError
 from emdb_kg.memory.backends import StoreOptions, opener_of
 from emdb_kg.memory.oxterms import graph_name, matching, to_ntriples, to_ox, to_quads
 from emdb_kg.memory.remote import DEFAULT_RETRIES, DEFAULT_TIMEOUT
@@ -71,6 +71,8 @@ class guard:  # noqa: N801 (used as a function: ``with guard(remote, what):``)
     def __exit__(
         self, kind: type[BaseException] | None, exc: BaseException | None, _: object
     ) -> None:
+        if isinstance(exc, EndpointError):  # says why, not what it was doing: say that too
+            raise StoreError(f"{self.what}: {exc}") from exc
         if exc is None or isinstance(exc, StoreError):
             return
         if isinstance(exc, STORE_ERRORS):

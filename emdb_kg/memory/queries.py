@@ -14,7 +14,7 @@ from rdflib import Literal as RDFLiteral
 from rdflib.plugins.sparql import prepareQuery
 from rdflib.term import Identifier, Node
 
-from emdb_kg.errors import QueryError, StoreError
+from emdb_kg.errors import EndpointError, QueryError, StoreError
 from emdb_kg.memory.base import STORE_ERRORS, MemoryBase, guard
 from emdb_kg.memory.limits import MAX_NESTING, too_deep
 from emdb_kg.memory.oxterms import from_ox, to_ox
@@ -128,6 +128,8 @@ class QueryMethods(MemoryBase):
                     prepared = self._prepared[key] = prepareQuery(text)
                 return self.graph.query(prepared, initBindings=init)
             return self.graph.query(text, initBindings=init)
+        except EndpointError as exc:
+            raise StoreError(f"cannot {'update' if update else 'query'} the store: {exc}") from exc
         except StoreError:
             raise
         except STORE_ERRORS as exc:

@@ -38,7 +38,7 @@ from urllib3.exceptions import (
 )
 from urllib3.exceptions import TimeoutError as Urllib3Timeout
 
-from emdb_kg.errors import StoreError
+from emdb_kg.errors import EndpointError
 
 __all__ = ["BACKOFF", "BACKOFF_MAX", "DEFAULT_RETRIES", "DEFAULT_TIMEOUT", "RemoteStore"]
 
@@ -137,10 +137,10 @@ class RemoteStore(SPARQLUpdateStore):
         try:
             return Result.parse(BytesIO(answer.data), content_type=kind)
         except PluginException as exc:  # no parser for that type: HTML, plain text...
-            raise StoreError(f"{said}, not SPARQL results") from exc
+            raise EndpointError(f"{said}, not SPARQL results") from exc
         except Exception as exc:  # a parser's KeyError, SAX error...
             detail = (str(exc).strip().splitlines() or [""])[0][:_SHOWN]
-            raise StoreError(
+            raise EndpointError(
                 f"{said} that does not parse as SPARQL results ({type(exc).__name__}: {detail})"
             ) from exc
 
@@ -170,7 +170,7 @@ class RemoteStore(SPARQLUpdateStore):
         write: bool,
         body: bytes | None = None,
     ) -> urllib3.BaseHTTPResponse:
-        """One request under the timeout and retry policy; a failure is one StoreError."""
+        """One request under the timeout and retry policy; a failure is one EndpointError."""
         try:
             answer = self._pool.request(
                 method,
@@ -180,13 +180,13 @@ class RemoteStore(SPARQLUpdateStore):
                 retries=_retry(self.retries, write=write),
             )
         except urllib3.exceptions.HTTPError as exc:
-            raise StoreError(
+            raise EndpointError(
                 f"cannot reach the SPARQL endpoint {url}: {_cause(exc, self.timeout)}"
             ) from exc
         if answer.status >= 300:
             text = answer.data.decode("utf-8", "replace").strip()
             first = text.splitlines()[0][:_SHOWN] if text else ""
-            raise StoreError(
+            raise EndpointError(
                 f"the SPARQL endpoint {url} answered HTTP {answer.status}"
                 f"{' ' + answer.reason if answer.reason else ''}{': ' + first if first else ''}"
             )
