@@ -13,6 +13,7 @@ __all__ = [
     "BusyError",
     "ConfigError",
     "EmdbError",
+    "EndpointError",
     "InputError",
     "OutputError",
     "QueryError",
@@ -40,6 +41,11 @@ class QueryError(EmdbError):
 
 class StoreError(EmdbError):
     """The triple store cannot be opened, reached or written."""
+
+
+class EndpointError(StoreError):
+    """A SPARQL endpoint failed a request: unreachable, silent past the timeout, an error
+    status, or an answer that is not SPARQL results (the message names the endpoint)."""
 
 
 class ConfigError(EmdbError):

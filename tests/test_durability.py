@@ -49,7 +49,7 @@ def _run(out: Path) -> int:
 
 
 def _folder(out: Path) -> Path:
-    return out / "combined" / "run-0"
+    return out / "combined" / "seed-0"
 
 
 def _points(action: Callable[[], object]) -> list[Point]:

@@ -24,9 +24,10 @@ from rdflib.plugins.sparql.sparql import Query
 from rdflib.plugins.stores.sparqlstore import SPARQLStore
 from rdflib.term import Node
 
-from emdb_kg.errors import ConfigError, StoreError
+from emdb_kg.errors import ConfigError, EndpointError, StoreError
 from emdb_kg.memory.backends import StoreOptions, opener_of
 from emdb_kg.memory.oxterms import graph_name, matching, to_ntriples, to_ox, to_quads
+from emdb_kg.memory.remote import DEFAULT_RETRIES, DEFAULT_TIMEOUT
 from emdb_kg.memory.terms import Pattern, Statement, Triple, as_term, normal
 from emdb_kg.memory.vocab import EMDB_IRI, RDF_TYPE, memory_namespace
 
@@ -70,6 +71,8 @@ class guard:  # noqa: N801 (used as a function: ``with guard(remote, what):``)
     def __exit__(
         self, kind: type[BaseException] | None, exc: BaseException | None, _: object
     ) -> None:
+        if isinstance(exc, EndpointError):  # says why, not what it was doing: say that too
+            raise StoreError(f"{self.what}: {exc}") from exc
         if exc is None or isinstance(exc, StoreError):
             return
         if isinstance(exc, STORE_ERRORS):
@@ -92,8 +95,18 @@ class MemoryBase:
         endpoint: str | None = None,
         run_id: str = "run",
         graph: str | None = None,
+        timeout: float = DEFAULT_TIMEOUT,
+        retries: int = DEFAULT_RETRIES,
     ) -> None:
-        self._setup(backend, run_id, path=path, endpoint=endpoint, graph=graph)
+        self._setup(
+            backend,
+            run_id,
+            path=path,
+            endpoint=endpoint,
+            graph=graph,
+            timeout=timeout,
+            retries=retries,
+        )
 
     def _setup(
         self,
@@ -104,6 +117,8 @@ class MemoryBase:
         endpoint: str | None = None,
         preloaded: ox.Store | None = None,
         graph: str | None = None,
+        timeout: float = DEFAULT_TIMEOUT,
+        retries: int = DEFAULT_RETRIES,
     ) -> None:
         """Open the store of ``backend`` for the run ``run_id`` (see :class:`StoreOptions`),
         its graph named after ``graph`` (by default ``run_id``)."""
@@ -119,7 +134,16 @@ class MemoryBase:
         self.structure_version = 0
         self._prepared: dict[str, Query] = {}  # parsed once for rdflib's own engine
         name = URIRef(str(self.ns if graph is None else memory_namespace(graph)))
-        self._graph = opener(StoreOptions(name, path=path, endpoint=endpoint, preloaded=preloaded))
+        self._graph = opener(
+            StoreOptions(
+                name,
+                path=path,
+                endpoint=endpoint,
+                preloaded=preloaded,
+                timeout=timeout,
+                retries=retries,
+            )
+        )
         self._graph.bind("emdb", EMDB_IRI)
         self._graph.bind("mem", str(self.ns))
         self._remote = isinstance(self._graph.store, SPARQLStore)

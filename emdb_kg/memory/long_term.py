@@ -27,6 +27,10 @@ class LongTermMemory(NodeWriters, QueryMethods, FileMethods):
             (``https://w3id.org/emdb-kg/memory/<graph>/``) when it differs from
             ``run_id``: on a store shared by many runs, each run's own graph,
             while runs of one method and seed keep the same instance IRIs.
+        timeout: for ``sparql``, seconds a request may wait to connect, and then
+            for each read of the answer.
+        retries: for ``sparql``, how many times a failed request is tried again
+            (see :mod:`emdb_kg.memory.remote` for which failures are).
 
     Every node gets an IRI (no blank nodes, which remote stores refuse).
     ``version`` counts every write; ``structure_version`` only those that may
