@@ -49,7 +49,7 @@ def _run(out: Path) -> int:
 
 
 def _folder(out: Path) -> Path:
-    return out / "combined" / "seed-0"
+    return out / "combined" / "seed-3"
 
 
 def _points(action: Callable[[], object]) -> list[Point]:
@@ -235,7 +235,7 @@ def test_a_recheckpoint_never_deletes_the_old_one_first(
 
 # ------------------------------------------------------------------ crash points
 
-RUN_POINTS, RESUME_POINTS = 50, 28
+RUN_POINTS, RESUME_POINTS = 46, 28
 """The I/O points of the short run and of its resume from trial 2 (see ``reference``)."""
 
 

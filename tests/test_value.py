@@ -55,23 +55,18 @@ def _link_factor(agent: Agent, values: GoalValues, child: int) -> float:
     return values.link_factors(agent)[child][0]
 
 
-def _from_root(agent: Agent, values: GoalValues, goal: int) -> float:
-    """What the missions give a goal straight from the root (0 while it has an open link)."""
-    root = max(d.activation for d in agent.drives.values())
-    return float(0.7 * values.root_factors(agent)[goal] * root)
-
-
 @given(
     st.integers(1, 5).flatmap(
-        lambda n: st.lists(st.integers(0, n), min_size=25, max_size=50).map(lambda b: (n, b))
+        lambda n: st.lists(st.integers(1, n), min_size=25, max_size=50).map(lambda b: (n, b))
     )
 )
 @settings(max_examples=15, deadline=None)
 def test_a_link_whose_subgoal_never_precedes_the_upstream_reward_is_retired(
     case: tuple[int, list[int]],
 ) -> None:
-    """The child is reached in every trial; the parent, if at all, only before it: the
-    link ends retired, carries no activation, and stays in the memory with its record."""
+    """The child is reached in every trial, the parent rewarded in every trial but only
+    before it: the link ends retired, carries no activation, and stays in the memory with
+    its record."""
     steps, parent_steps = case
     agent, values, parent, child = _agent(links=True)
     for before in parent_steps:
@@ -80,10 +75,9 @@ def test_a_link_whose_subgoal_never_precedes_the_upstream_reward_is_retired(
     row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
     assert values.links.retired[row]
     assert _link_factor(agent, values, child) == 0.0
-    acts = agent.goal_activations()
+    acts = agent.valued_goal_activations()
     assert acts[parent] > 0.0  # the parent pulls (its exploration floor) ...
-    # ... and none of it reaches the child, which has only what the missions give it
-    assert acts[child] == pytest.approx(_from_root(agent, values, child))
+    assert acts[child] == 0.0  # ... and none of it reaches the child
     link = agent.ltm.link_iri(agent.view.goals[child], agent.view.goals[parent])
     assert agent.ltm.exists(link)  # never deleted
     retirements = list(agent.ltm.graph.subjects(EMDB.retires, link))
@@ -104,13 +98,11 @@ def test_a_retired_link_never_carries_activation(trials: list[tuple[bool, bool]]
         factor = _link_factor(agent, values, child)
         assert 0.0 <= factor <= 1.0
         row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
-        acts = agent.goal_activations()
+        acts = agent.valued_goal_activations()
         assert not values.goals.retired.any()  # the mission follows every trial
         if values.links.retired[row]:
-            assert factor == 0.0
-            assert acts[child] == pytest.approx(_from_root(agent, values, child))
+            assert factor == 0.0 and acts[child] == 0.0
         else:
-            assert _from_root(agent, values, child) == 0.0
             assert acts[child] == pytest.approx(0.7 * factor * acts[parent])
 
 
@@ -139,17 +131,20 @@ def test_a_retired_link_returns_when_the_evidence_changes() -> None:
 
 @given(st.floats(0, 100), st.floats(0, 1), st.floats(0, 100), st.floats(0, 1), st.floats(0, 1))
 def test_link_value_is_a_share_and_grows_with_what_follows(
-    n1: float, follow: float, n0: float, rate0: float, prior: float
+    n1: float, follow: float, others: float, rate: float, prior: float
 ) -> None:
-    """A value lies in [0, 1]; an upstream reward that always followed, and never came
-    otherwise, is worth the most this evidence allows; with no evidence it is the prior."""
-    k1, k0 = n1 * follow, n0 * rate0
-    value = float(link_value(n1, k1, n0, k0, prior, 2.0))
+    """A value lies in [0, 1]; an upstream reward that always followed is worth the most,
+    one that never followed (though it came in other trials) less; with no evidence the
+    value is the prior."""
+    n = n1 + others
+    k1, k = n1 * follow, n1 * follow + others * rate
+    value = float(link_value(n1, k1, n, k, prior, 1.0))
     assert 0.0 <= value <= 1.0
-    assert float(link_value(n1, n1, n0, 0.0, prior, 2.0)) >= value - 1e-12
-    assert float(link_value(0, 0, n0, k0, prior, 2.0)) == pytest.approx(prior)
-    if n1 >= 1:
-        assert float(link_value(n1, 0.0, n0, k0, 0.0, 2.0)) == 0.0  # never followed: nothing
+    best = float(link_value(n1, n1, n, n1 + others * rate, prior, 1.0))
+    assert best >= value - 1e-12
+    assert float(link_value(0, 0, n, k, prior, 1.0)) == pytest.approx(prior)
+    if n1 >= 1 and others * rate >= 1:
+        assert float(link_value(n1, 0.0, n, others * rate, prior, 1.0)) < best
 
 
 def test_a_satisfied_goal_takes_no_activation() -> None:
@@ -157,13 +152,13 @@ def test_a_satisfied_goal_takes_no_activation() -> None:
     agent, _, parent, child = _agent(satisfied=True)
     agent.state = np.zeros_like(agent.state)
     agent._perceived += 1
-    open_acts = agent.goal_activations()
+    open_acts = agent.valued_goal_activations()
     assert open_acts[parent] > 0.0
     held = agent.state.copy()
     held[HAND] = 1.0
     agent.state = held
     agent._perceived += 1
-    acts = agent.goal_activations()
+    acts = agent.valued_goal_activations()
     assert acts[parent] == 0.0 and acts[child] == 0.0
 
 
@@ -177,7 +172,7 @@ def test_fading_removes_the_floor_of_a_goal_that_stopped_learning() -> None:
         assert values.floor_scale(agent, parent) == 1.0  # a young goal keeps its floor
     _trial(agent, values, [])
     assert values.floor_scale(agent, parent) == 0.0
-    assert agent.goal_activations()[parent] == 0.0
+    assert agent.valued_goal_activations()[parent] == 0.0
 
 
 def test_exploiting_a_covering_mission_cnode_silences_the_rest() -> None:

@@ -159,9 +159,8 @@ class Agent:
         self._needed = np.zeros(0, dtype=bool)  # the classes the iteration reads
         # the last goal walk: its view, its inputs (drives' activations, floors), its result
         self._goals_view: MemoryView | None = None
-        self._goals_key: tuple[Any, ...] | None = None
+        self._goals_key: tuple[tuple[tuple[str, float], ...], dict[int, float]] | None = None
         self._goals_walked = np.zeros(0)
-        self._gate_mask = np.zeros(0, dtype=bool)  # the classes the value gates read
         self.exploited = False
         """Whether the last choice was made from the mission's C-Nodes alone (lifelong)."""
 
@@ -336,17 +335,19 @@ class Agent:
         self.state = perception
         self._perceived += 1
 
-    def goal_activations(self) -> np.ndarray:
-        """Every goal's activation: the maximum over its drive, its attenuated upstream
-        goals and the floors the internal policies put under it."""
-        view = self.view
+    def _floors(self) -> dict[int, float]:
+        """The least activation the internal policies put under goals now."""
         floors: dict[int, float] = {}
         for policy in self.internal.values():
             for g, floor in policy.goal_floors(self).items():
                 floors[g] = max(floors.get(g, floor), floor)
-        values = self.values
-        if values is not None:
-            return self._valued_goal_activations(values, floors)
+        return floors
+
+    def goal_activations(self) -> np.ndarray:
+        """Every goal's activation: the maximum over its drive, its attenuated upstream
+        goals and the floors the internal policies put under it."""
+        view = self.view
+        floors = self._floors()
         # the walk below is over every goal: skipped while none of its inputs changed
         key = (tuple((m, d.activation) for m, d in self.drives.items()), floors)
         if view is self._goals_view and key == self._goals_key:
@@ -365,28 +366,27 @@ class Agent:
         self._goals_view, self._goals_key, self._goals_walked = view, key, acts.copy()
         return acts
 
-    def _valued_goal_activations(self, values: GoalValues, floors: dict[int, float]) -> np.ndarray:
-        """The goal walk of the lifelong method: a link carries its value's share of the
-        upstream activation, a closed goal (retired, or satisfied in this state) takes
-        none, and an effect goal's floor is scaled by its learning progress."""
+    def valued_goal_activations(self, classes: np.ndarray | None = None) -> np.ndarray:
+        """The goal activations the lifelong method chooses by (the paper's without it).
+
+        A link carries its value's share of the upstream activation, a closed goal
+        (retired, or satisfied in this state) takes none, and an effect goal's floor is
+        scaled by its learning progress. They steer the choice only: rewards, points and
+        the discovery mechanisms read :meth:`goal_activations`, as in the paper.
+        ``classes``: the classes' activations in this state, those the gates read among
+        them (evaluated here if not given).
+        """
+        values = self.values
+        if values is None:
+            return self.goal_activations()
+        if classes is None:
+            mask = np.zeros(len(self.bank), dtype=bool)
+            mask[values.needed_classes(self)] = True
+            classes = self.class_activations(mask)
         view = self.view
-        mask = np.zeros(len(self.bank), dtype=bool)
-        mask[: len(self._needed)] = self._needed[: len(self.bank)]
-        mask[values.needed_classes(self)] = True
-        self._gate_mask = mask
-        gates = values.gates(self, self.class_activations(mask))
+        gates = values.gates(self, classes)
         factors = values.link_factors(self)
-        roots = values.root_factors(self) * self.config.attenuation
-        root = max((d.activation for d in self.drives.values()), default=0.0)
-        floors = {g: f * values.floor_scale(self, g) for g, f in floors.items()}
-        key = (
-            tuple((m, d.activation) for m, d in self.drives.items()),
-            floors,
-            gates.tobytes(),
-            values.version,
-        )
-        if view is self._goals_view and key == self._goals_key:
-            return self._goals_walked.copy()
+        floors = {g: f * values.floor_scale(self, g) for g, f in self._floors().items()}
         acts = np.zeros(len(view.goals))
         for g in view.order:
             if not gates[g]:
@@ -397,11 +397,9 @@ class Agent:
                 value = self.drives[drive].activation
             for (parent, attenuation), factor in zip(view.goal_parents[g], factors[g], strict=True):
                 value = max(value, attenuation * factor * acts[parent])
-            value = max(value, roots[g] * root)
             if g in floors:
                 value = max(value, floors[g])
             acts[g] = value
-        self._goals_view, self._goals_key, self._goals_walked = view, key, acts.copy()
         return acts
 
     def _cnode_activations(self, classes: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -415,12 +413,16 @@ class Agent:
         self.refresh_view()
         goals = self.goal_activations()
         self._needed = self._needed_classes(goals)
-        if self.values is not None:  # what the gates read stays read (one forward, not two)
-            self._needed |= self._gate_mask[: len(self._needed)]
+        if self.values is not None:  # and those the value gates read, in the same forward
+            self._needed[self.values.needed_classes(self)] = True
         classes = self.class_activations(self._needed)
         cnodes = self._cnode_activations(classes, goals)
         self._goals, self._cnodes = goals, cnodes  # the iteration's "before" activations
-        chosen = None if self.values is None else self.values.exploiting(self, goals, classes)
+        chosen = None
+        if self.values is not None:  # the lifelong method chooses by the valued goals
+            valued = self.valued_goal_activations(classes)
+            cnodes = self._cnode_activations(classes, valued)
+            chosen = self.values.exploiting(self, valued, classes)
         self.exploited = chosen is not None
         domain = np.zeros(len(self.domain))
         if cnodes.size:

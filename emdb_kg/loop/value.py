@@ -10,30 +10,37 @@ measured alone; the paper's presets have all of them off.
 
 **Value** (``links``). For a sub-goal link c -> u, over the trials in which c was
 reached (rewarded): how often u's reward came at or after c's first reach, against
-how often u's reward came in any trial (:func:`link_value`, the lift of u given c):
+how often u's reward came at all, over all trials (:func:`link_value`, the lift of u
+given c):
 
-    p1 = (k1 + 1) / (n1 + 2)        p = (k1 + k0 + 1) / (n1 + n0 + 2)
-    value = min(1, p1 / p) * k1 / (k1 + 1)
+    p1 = (k1 + 1) / (n1 + 2)        p = (k + 1) / (n + 2)
+    value = min(1, p1 / p)
 
 shrunk towards the link's prior (1 for a link made in this task, 0 for one carried
 from another) by ``prior_trials`` trials of evidence. A sub-goal after which u comes
 at least as often as it comes at all is worth its full share; one after which u comes
-seldom, or never, is worth little; the second factor asks that u did follow c at all.
-(A contrast with the trials that did not reach c would call each of two alternative
-routes worthless, since u comes by the other; the lift does not.) The counts are
-discounted by ``decay`` at every trial, so the value follows a task that changes. A
-goal's value is the same estimate against the rewards of the pursued missions (the
-mission is the root); a mission goal's value is 1. Activation flows through a link at
-attenuation x value x the upstream goal's activation. A link or goal whose value stays
-below ``retire_below`` over ``min_evidence`` trials of reaching it is *retired*: it
-carries no activation (a retired goal gets none at all). It is recorded in the graph
-with its evidence (``emdb:Retirement``), never deleted, and returns when its value
-climbs over ``restore_above`` on the evidence that still comes in (a goal is still
-reached now and then, by novelty or on the way to others). A goal whose reward cannot
-come from the current state (an effect already present; a top-down goal whose P-Node
-is already active, so its activation cannot rise by the delta) is *satisfied*: it
-brings nothing now, so it takes no activation and passes none to its sub-goals
-(``satisfied``).
+seldom, while it does come otherwise, is worth little. An upstream goal that never
+rewards says nothing against its sub-goals (both rates stay at their prior), so their
+links keep their value. (A contrast with the trials that did not reach c would call
+each of two alternative routes worthless, since u comes by the other; the lift does
+not.) The counts are discounted by ``decay`` at every trial, so the value follows a
+task that changes. A goal's value is the same estimate against the rewards of the
+pursued missions (the mission is the root); a mission goal's value is 1. Activation
+flows through a link at attenuation x value x the upstream goal's activation. A link or
+goal whose value stays below ``retire_below`` over ``min_evidence`` trials of reaching
+it is *retired*: it carries no activation (a retired goal gets none at all). It is
+recorded in the graph with its evidence (``emdb:Retirement``), never deleted, and
+returns when its value climbs over ``restore_above`` on the evidence that still comes
+in (a goal is still reached now and then, by novelty or on the way to others). A goal
+whose reward cannot come from the current state (an effect already present; a
+top-down goal whose P-Node is already active, so its activation cannot rise by the
+delta) is *satisfied*: it brings nothing now, so it takes no activation and passes
+none to its sub-goals (``satisfied``).
+
+These activations steer the *choice* only (``Agent.valued_goal_activations``): the
+rewards, points and antipoints, and the discovery mechanisms, read the paper's
+activations, so that lifelong learns from what it lives what the paper's loop would
+learn, and only what it does with it differs.
 
 **Fading** (``fade``). The floor external effectance puts under an unlearned effect
 goal is scaled by the goal's measured learning progress: the change of its class's
@@ -89,7 +96,7 @@ class ValueConfig:
     (but for a measured share of exploration)."""
     decay: float = 0.98
     """Every trial, the evidence so far counts this much (about 50 trials of memory)."""
-    prior_trials: float = 2.0
+    prior_trials: float = 1.0
     """The prior value counts as this many trials of evidence."""
     min_evidence: float = 10.0
     """A link or goal is retired only after this much (discounted) evidence."""
@@ -121,26 +128,26 @@ class ValueConfig:
 def link_value(
     n1: np.ndarray | float,
     k1: np.ndarray | float,
-    n0: np.ndarray | float,
-    k0: np.ndarray | float,
+    n: np.ndarray | float,
+    k: np.ndarray | float,
     prior: np.ndarray | float,
     prior_trials: float,
 ) -> np.ndarray:
     """What reaching a sub-goal brings its upstream goal, in [0, 1] (module docstring).
 
     ``n1`` trials reached the sub-goal, ``k1`` of them saw the upstream reward at or
-    after its first reach; ``n0`` trials did not reach it, ``k0`` of them saw the
-    upstream reward anyway. ``prior`` is the value before any evidence.
+    after its first reach; of all ``n`` trials, ``k`` saw the upstream reward at all.
+    ``prior`` is the value before any evidence.
     """
-    n1, k1, n0, k0 = (np.asarray(a, dtype=np.float64) for a in (n1, k1, n0, k0))
+    n1, k1, n, k = (np.asarray(a, dtype=np.float64) for a in (n1, k1, n, k))
     p1 = (k1 + 1.0) / (n1 + 2.0)
-    p = (k1 + k0 + 1.0) / (n1 + n0 + 2.0)
-    estimate = np.minimum(1.0, p1 / p) * (k1 / (k1 + 1.0))
+    p = (k + 1.0) / (n + 2.0)
+    estimate = np.minimum(1.0, p1 / p)
     return np.asarray((n1 * estimate + prior_trials * np.asarray(prior)) / (n1 + prior_trials))
 
 
 class _Evidence:
-    """Discounted counts (n1, k1, n0, k0) and a prior per keyed item, in growing arrays."""
+    """Discounted counts (n1, k1, n, k) and a prior per keyed item, in growing arrays."""
 
     def __init__(self) -> None:
         self.keys: list[str] = []
@@ -166,18 +173,17 @@ class _Evidence:
     ) -> None:
         """One trial's evidence for ``rows``: whether each was reached, whether its upstream
         reward followed the first reach, whether the upstream reward came at all."""
+        trial = np.ones_like(reached)
         np.add.at(
             self.counts,
             rows,
-            np.stack([reached, reached & followed, ~reached, ~reached & upstream], axis=1).astype(
-                np.float64
-            ),
+            np.stack([reached, reached & followed, trial, upstream], axis=1).astype(np.float64),
         )
 
     def values(self, prior_trials: float) -> np.ndarray:
         """Every row's value (:func:`link_value`)."""
-        n1, k1, n0, k0 = self.counts.T
-        return link_value(n1, k1, n0, k0, self.prior, prior_trials)
+        n1, k1, n, k = self.counts.T
+        return link_value(n1, k1, n, k, self.prior, prior_trials)
 
     def state(self) -> dict[str, Any]:
         return {
@@ -233,7 +239,6 @@ class GoalValues:
         """Changes whenever a factor, a retirement or a floor scale changed."""
         self._layout: _Layout | None = None
         self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
-        self._roots: tuple[tuple[int, int], np.ndarray] | None = None
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
@@ -313,30 +318,6 @@ class GoalValues:
         for child, value in zip(layout.link_child.tolist(), values.tolist(), strict=True):
             factors[child].append(value)
         return factors
-
-    def root_factors(self, agent: Agent) -> np.ndarray:
-        """(G,) the share of the missions' activation each goal takes straight from the root.
-
-        The mission is the root of every value: a goal that serves the missions (its value
-        against their rewards, earned from a prior of 0) but that no open link connects to
-        anything above it (it has none, or all of them are retired) is fed by the missions
-        at the cascade's attenuation times that value, as if linked to them. Mission goals,
-        retired goals and goals with an open link take nothing here."""
-        layout = self.layout(agent)
-        if self._roots is not None and self._roots[0] == (id(layout), self.version):
-            return self._roots[1]
-        n = len(layout.view.goals)
-        roots = np.zeros(n)
-        if self.config.links and n:
-            n1, k1, n0, k0 = self.goals.counts[layout.goal_rows].T
-            roots = link_value(n1, k1, n0, k0, 0.0, self.config.prior_trials)
-            open_links = ~self.links.retired[layout.link_rows]
-            linked = np.zeros(n, dtype=bool)
-            linked[layout.link_child[open_links]] = True
-            closed = linked | layout.mission_goal | self.goals.retired[layout.goal_rows]
-            roots = np.where(closed, 0.0, roots)
-        self._roots = ((id(layout), self.version), roots)
-        return roots
 
     def gates(self, agent: Agent, classes: np.ndarray) -> np.ndarray:
         """(G,) bool: the goals that may take activation now (not retired, not satisfied).
