@@ -8,6 +8,10 @@ that time (:func:`legacy`: prospection until empty, containment on the FIFO,
 effects within 0.01, live goal confidence, the torch training kernel), must write
 the same bytes of
 ``trials.csv`` and an isomorphic memory graph.
+
+``lifelong-0`` holds the same for the lifelong method, with today's mechanisms and
+the torch kernel (:func:`portable`), recorded when the method was made: a refactor of
+its plug-in moves none of its numbers either.
 """
 
 from __future__ import annotations
@@ -59,6 +63,23 @@ def test_recorded_series_is_reproduced(method: str, seed: int, tmp_path: Path) -
         missing = sorted(map(str, only_expected))[:5]
         extra = sorted(map(str, only_got))[:5]
         pytest.fail(f"memory differs: missing {missing}, extra {extra}")
+
+
+def portable(config: MethodConfig) -> MethodConfig:
+    """``config`` trained by the torch kernel, whose bits do not depend on the CPU."""
+    return config.replace(perception=dataclasses.replace(config.perception, kernel="reference"))
+
+
+def test_recorded_lifelong_series_is_reproduced(tmp_path: Path) -> None:
+    """The lifelong run writes its recorded trials.csv byte for byte and an isomorphic memory
+    (values, retirements and all)."""
+    recorded = SERIES / "lifelong-0"
+    result = run_one(portable(preset("lifelong")), 0, trials=TRIALS)
+    trials = write_trials(result.trials, tmp_path / "trials.csv")
+    assert trials.read_bytes() == (recorded / "trials.csv").read_bytes()
+    expected = Graph().parse(recorded / "ltm.nt", format="nt")
+    got = Graph().parse(result.memory.save(tmp_path / "ltm.nt"), format="nt")
+    assert isomorphic(expected, got)
 
 
 @pytest.mark.parametrize("method", PAPER_METHODS)

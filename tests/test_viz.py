@@ -6,10 +6,11 @@ import re
 from pathlib import Path
 
 import numpy as np
+from rdflib import URIRef
 
 from emdb_kg.cli import main
 from emdb_kg.demo import build_demo_memory
-from emdb_kg.viz import goal_tree_html, learning_curve, smooth
+from emdb_kg.viz import goal_tree_html, learning_curve, smooth, value_width
 
 
 def test_goal_tree_is_offline_and_complete(tmp_path: Path) -> None:
@@ -42,3 +43,23 @@ def test_learning_curve_writes_png(tmp_path: Path) -> None:
     runs = np.random.default_rng(0).integers(3, 20, size=(2, 40))
     path = learning_curve({"combined": runs}, tmp_path / "f.png", phase_ends=[5, 10], floor=3.3)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_goal_tree_draws_value_as_width_and_retired_links_dashed(tmp_path: Path) -> None:
+    """A valued link is as wide as its value says; a retired one is drawn dotted and light,
+    and says since when in its tooltip."""
+    ltm = build_demo_memory()
+    links = ltm.query("goal_tree").values()
+    (kept, retired) = (links[0], links[1])
+    for row, value in ((kept, 0.9), (retired, 0.05)):
+        link = ltm.link_iri(URIRef(row["child"]), URIRef(row["parent"]))
+        ltm.set_value(link, value=value, evidence=12.0)
+    gone = ltm.link_iri(URIRef(retired["child"]), URIRef(retired["parent"]))
+    ltm.add_retirement(gone, ordinal=1, value=0.05, evidence=12.0, iteration=300, trial=40)
+    goal_tree_html(ltm, tmp_path / "tree.html")
+    html = (tmp_path / "tree.html").read_text()
+    assert f'"width": {value_width(0.9)}' in html
+    assert f'"width": {value_width(0.05)}' in html
+    assert '"dashes": [2, 7]' in html
+    assert "retired at trial 40" in html
+    assert "retired link" in html  # the legend says so
