@@ -3,7 +3,7 @@
 #
 #   bench/worlds.sh [RUNS] [OUT]        (default: 5 runs per method, results/benchmarks)
 #
-# e-MDB (combined, top-down) against PPO, DQN and random policies in MiniGrid DoorKey-5x5
+# e-MDB (combined, top-down, lifelong) against PPO, DQN and random policies in MiniGrid DoorKey-5x5
 # and Unlock (30,000 environment steps each) and Taxi (60,000, and again 200,000), then the
 # transfer: Unlock seen with DoorKey's objects, and DoorKey started from each of those
 # memories (6,000 steps), set against the DoorKey runs from an empty memory. Every run is
@@ -22,9 +22,9 @@ bench --world minigrid:MiniGrid-Unlock-v0 --steps 30000 --out "$out/unlock"
 bench --world taxi --steps 60000 --out "$out/taxi"
 bench --world taxi --steps 200000 --out "$out/taxi-200k"
 bench --world minigrid:MiniGrid-Unlock-v0 --world-option objects=key,door,goal \
-  --methods combined,top-down --steps 30000 --out "$out/unlock-as-doorkey"
+  --methods combined,top-down,lifelong --steps 30000 --out "$out/unlock-as-doorkey"
 bench --world minigrid:MiniGrid-DoorKey-5x5-v0 --world-option objects=key,door,goal \
-  --methods combined,top-down --steps 6000 --from-memory "$out/unlock-as-doorkey" \
+  --methods combined,top-down,lifelong --steps 6000 --from-memory "$out/unlock-as-doorkey" \
   --out "$out/transfer-doorkey"
 for world in doorkey-5x5 unlock taxi taxi-200k unlock-as-doorkey transfer-doorkey; do
   dest=docs/results/$world
@@ -32,7 +32,7 @@ for world in doorkey-5x5 unlock taxi taxi-200k unlock-as-doorkey transfer-doorke
   mkdir -p "$dest"
   cp "$out/$world/table.md" "$out/$world/table.json" "$out/$world/curves.png" "$dest/"
   "$bin/python" bench/subgoal_report.py "$out/$world" > "$dest/subgoals.md"
-  for method in combined top-down; do
+  for method in combined top-down lifelong; do
     cp "$out/$world/emdb/$method/seed-0/goal-tree.html" "$dest/goal-tree-$method.html"
   done
 done
