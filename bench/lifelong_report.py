@@ -149,7 +149,10 @@ def main() -> None:
         rows = fruit_rows(folder)
         ratios = _ratio_to_combined(rows)
         print(f"\n### {name}: iterations per trial, last 100 trials\n")
-        print("| method | runs | last 100 | / oracle | best earlier 100 | never unlearns | ms/it vs combined |")
+        print(
+            "| method | runs | last 100 | / oracle | best earlier 100 | never unlearns "
+            "| ms/it vs combined |"
+        )
         print("|---|---|---|---|---|---|---|")
         for r in rows:
             print(
