@@ -140,6 +140,7 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=750)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", action="store_true", help="split combined by task step")
+    parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods")
     args = parser.parse_args()
     torch.set_num_threads(1)
     names = ["domain", *INTERNAL_POLICIES]
@@ -149,7 +150,7 @@ def main() -> None:
         + f" {'picked activation':>18}"
     )
     results = {}
-    for method in METHODS:
+    for method in args.methods.split(","):
         results[method] = r = profile(method, args.seed, args.trials, args.steps)
         total = sum(r["counts"].values())
         shares = " ".join(f"{100 * r['counts'][n] / total:>19.1f}%" for n in names)

@@ -79,7 +79,7 @@ def benchmark_rows(folder: Path) -> list[dict[str, Any]]:
         rows.append(
             {
                 "method": method,
-                "last_success": [r["last_success"] for r in entry["runs"]],
+                "last_success": [r["last_success_rate"] for r in entry["runs"]],
                 "last_steps": [r["last_primitive_per_episode"] for r in entry["runs"]],
                 "first_success": firsts,
                 "to_95": [r["steps_to_95"] for r in entry["runs"] if r["steps_to_95"]],
