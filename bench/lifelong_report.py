@@ -98,6 +98,8 @@ def fruit_rows(folder: Path) -> list[dict[str, Any]]:
     for method_folder in sorted(p for p in folder.iterdir() if p.is_dir()):
         lasts, ratios, tests, ms = [], [], [], []
         for run in sorted(method_folder.glob("seed-*")):
+            if not (run / "run.json").is_file() or not (run / "trials.csv").is_file():
+                continue  # a run not written (yet)
             with (run / "trials.csv").open() as handle:
                 data = list(csv.DictReader(handle))
             its = [float(r["iterations"]) for r in data]

@@ -239,7 +239,12 @@ def learning_curve(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    colours = {"baseline": "#4c78a8", "top-down": "#e45756", "combined": "#54a24b"}
+    colours = {
+        "baseline": "#4c78a8",
+        "top-down": "#e45756",
+        "combined": "#54a24b",
+        "lifelong": "#b279a2",
+    }
     fig, ax = plt.subplots(figsize=(9, 4.8), dpi=130)
     for method, runs in series.items():
         data = np.atleast_2d(np.asarray(runs, dtype=float))
