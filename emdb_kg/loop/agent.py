@@ -161,6 +161,10 @@ class Agent:
         self._goals_view: MemoryView | None = None
         self._goals_key: tuple[tuple[tuple[str, float], ...], dict[int, float]] | None = None
         self._goals_walked = np.zeros(0)
+        self._floors_now: dict[int, float] = {}  # the floors of the last walk
+        self._valued_view: MemoryView | None = None  # the last valued walk, likewise
+        self._valued_key: tuple[object, ...] | None = None
+        self._valued_walked = np.zeros(0)
         self.exploited = False
         """Whether the last choice was made from the mission's C-Nodes alone (lifelong)."""
 
@@ -348,6 +352,7 @@ class Agent:
         goals and the floors the internal policies put under it."""
         view = self.view
         floors = self._floors()
+        self._floors_now = floors
         # the walk below is over every goal: skipped while none of its inputs changed
         key = (tuple((m, d.activation) for m, d in self.drives.items()), floors)
         if view is self._goals_view and key == self._goals_key:
@@ -379,14 +384,24 @@ class Agent:
         values = self.values
         if values is None:
             return self.goal_activations()
-        if classes is None:
+        if classes is None:  # called on its own: the paper's walk first (its floors)
+            self.goal_activations()
             mask = np.zeros(len(self.bank), dtype=bool)
             mask[values.needed_classes(self)] = True
             classes = self.class_activations(mask)
         view = self.view
         gates = values.gates(self, classes)
+        floors = {g: f * values.floor_scale(self, g) for g, f in self._floors_now.items()}
+        # skipped, as the paper's walk is, while none of its inputs changed
+        key = (
+            tuple((m, d.activation) for m, d in self.drives.items()),
+            floors,
+            gates.tobytes(),
+            values.version,
+        )
+        if view is self._valued_view and key == self._valued_key:
+            return self._valued_walked.copy()
         factors = values.link_factors(self)
-        floors = {g: f * values.floor_scale(self, g) for g, f in self._floors().items()}
         acts = np.zeros(len(view.goals))
         for g in view.order:
             if not gates[g]:
@@ -400,6 +415,7 @@ class Agent:
             if g in floors:
                 value = max(value, floors[g])
             acts[g] = value
+        self._valued_view, self._valued_key, self._valued_walked = view, key, acts.copy()
         return acts
 
     def _cnode_activations(self, classes: np.ndarray, goals: np.ndarray) -> np.ndarray:
