@@ -152,13 +152,15 @@ def main() -> None:
         ratios = _ratio_to_combined(rows)
         print(f"\n### {name}: iterations per trial, last 100 trials\n")
         print(
-            "| method | runs | last 100 | / oracle | best earlier 100 | never unlearns "
+            "| method | runs | last 100 | median | / oracle | best earlier 100 | never unlearns "
             "| ms/it vs combined |"
         )
-        print("|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|")
         for r in rows:
+            median = statistics.median(r["last_steps"])
             print(
-                f"| {r['method']} | {r['runs']} | {_fmt(r['last_steps'])} | {_fmt(r['ratio'])} "
+                f"| {r['method']} | {r['runs']} | {_fmt(r['last_steps'])} | {median:.2f} "
+                f"| {_fmt(r['ratio'])} "
                 f"| {_fmt(r['best_steps'])} | {r['passed']}/{r['runs']} | {ratios[r['method']]} |"
             )
     for folder in sorted(p for p in root.iterdir() if (p / "table.json").is_file()):
