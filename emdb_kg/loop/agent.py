@@ -14,6 +14,10 @@ public implementation (``docs/reference-loop.md``). One iteration:
    weight while they have work.
 2. **Selection.** A softmax with temperature 0.3 over the policies active
    above 0.01 picks one; novelty runs the next world policy of a shuffled cycle.
+   The lifelong method chooses by valued activations instead
+   (:mod:`emdb_kg.loop.value`: links weighted by their value, satisfied or
+   retired goals closed, floors faded, a covering mission C-Node exploited);
+   everything else reads the paper's.
 3. **Learning** (:mod:`emdb_kg.loop.learning`): rewards, the goals' own classes,
    points and antipoints, new P-Nodes and C-Nodes.
 4. **Discovery.** The internal policies look at the step and at what was
@@ -357,18 +361,39 @@ class Agent:
         key = (tuple((m, d.activation) for m, d in self.drives.items()), floors)
         if view is self._goals_view and key == self._goals_key:
             return self._goals_walked.copy()
+        acts = self._walk(floors)
+        self._goals_view, self._goals_key, self._goals_walked = view, key, acts.copy()
+        return acts
+
+    def _walk(
+        self,
+        floors: dict[int, float],
+        gates: np.ndarray | None = None,
+        factors: list[list[float]] | None = None,
+    ) -> np.ndarray:
+        """The walk over every goal, upstream goals first: a goal takes the maximum of its
+        drive, its upstream goals' activations at their links' attenuation (times each
+        link's factor, if given) and its floor; a goal whose gate is closed takes none."""
+        view = self.view
         acts = np.zeros(len(view.goals))
         for g in view.order:
+            if gates is not None and not gates[g]:
+                continue
             value = 0.0
             drive = view.goal_drive[g]
             if drive is not None and drive in self.drives:
                 value = self.drives[drive].activation
-            for parent, attenuation in view.goal_parents[g]:
-                value = max(value, attenuation * acts[parent])
+            if factors is None:
+                for parent, attenuation in view.goal_parents[g]:
+                    value = max(value, attenuation * acts[parent])
+            else:
+                for (parent, attenuation), factor in zip(
+                    view.goal_parents[g], factors[g], strict=True
+                ):
+                    value = max(value, attenuation * factor * acts[parent])
             if g in floors:
                 value = max(value, floors[g])
             acts[g] = value
-        self._goals_view, self._goals_key, self._goals_walked = view, key, acts.copy()
         return acts
 
     def valued_goal_activations(self, classes: np.ndarray | None = None) -> np.ndarray:
@@ -401,20 +426,7 @@ class Agent:
         )
         if view is self._valued_view and key == self._valued_key:
             return self._valued_walked.copy()
-        factors = values.link_factors(self)
-        acts = np.zeros(len(view.goals))
-        for g in view.order:
-            if not gates[g]:
-                continue
-            value = 0.0
-            drive = view.goal_drive[g]
-            if drive is not None and drive in self.drives:
-                value = self.drives[drive].activation
-            for (parent, attenuation), factor in zip(view.goal_parents[g], factors[g], strict=True):
-                value = max(value, attenuation * factor * acts[parent])
-            if g in floors:
-                value = max(value, floors[g])
-            acts[g] = value
+        acts = self._walk(floors, gates, values.link_factors(self))
         self._valued_view, self._valued_key, self._valued_walked = view, key, acts.copy()
         return acts
 
