@@ -211,6 +211,8 @@ class _Layout:
     link_rows: np.ndarray
     goal_rows: np.ndarray
     mission_goal: np.ndarray
+    drive_goals: list[tuple[int, str]]
+    """(position, drive) of every goal a mission drive feeds."""
     topdown: np.ndarray
     """(G,) bool: the goals rewarded by their P-Node's rise."""
     topdown_class: np.ndarray
@@ -277,6 +279,7 @@ class GoalValues:
             link_rows=self.links.positions(link_keys, self._carried_prior),
             goal_rows=self.goals.positions(goal_keys, self._carried_prior),
             mission_goal=np.array([d is not None for d in view.goal_drive], dtype=bool),
+            drive_goals=[(g, d) for g, d in enumerate(view.goal_drive) if d is not None],
             topdown=topdown,
             topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
             effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
@@ -557,8 +560,8 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> np.ndarray:
     """The positions of the goals the step rewarded, by the rule of each goal's kind."""
     view = layout.view
     hit = np.zeros(len(view.goals), dtype=bool)
-    for g, drive in enumerate(view.goal_drive):
-        if drive is not None and step.drive_rewards.get(drive, False):
+    for g, drive in layout.drive_goals:  # a few mission goals, not every goal
+        if step.drive_rewards.get(drive, False):
             hit[g] = True
     if layout.effect_goal.size:
         before, after = step.before[layout.effect_dim], step.after[layout.effect_dim]
