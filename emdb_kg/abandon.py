@@ -52,8 +52,8 @@ def abandonable(call: Callable[[], T], *, seconds: float | None = None, what: st
             failure.append(exc)
 
     worker = threading.Thread(target=work, name="emdb-kg-work", daemon=True)
-    worker.start()
-    _LEFT.append(worker)  # until it is done
+    _LEFT.append(worker)  # until it is done; before it starts, so that a Ctrl-C that lands
+    worker.start()  # while it starts still leaves at once (see leave)
     deadline = None if seconds is None else time.monotonic() + seconds
     while worker.is_alive():
         left = SLICE if deadline is None else min(SLICE, deadline - time.monotonic())
@@ -69,7 +69,7 @@ def abandonable(call: Callable[[], T], *, seconds: float | None = None, what: st
 def leave(code: int) -> NoReturn:
     """End the process with exit status ``code``: as usual, or, if an abandoned worker is
     still busy, at once, after flushing stdout and stderr (nothing else is left to do)."""
-    if any(worker.is_alive() for worker in _LEFT):
+    if any(worker.is_alive() or not worker.ident for worker in _LEFT):
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
