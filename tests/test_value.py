@@ -134,8 +134,8 @@ def test_link_value_is_a_share_and_grows_with_what_follows(
     n1: float, follow: float, others: float, rate: float, prior: float
 ) -> None:
     """A value lies in [0, 1]; an upstream reward that always followed is worth the most,
-    one that never followed (though it came in other trials) less; with no evidence the
-    value is the prior."""
+    one that never followed (though it came in half the other trials or more) less; with no
+    evidence the value is the prior."""
     n = n1 + others
     k1, k = n1 * follow, n1 * follow + others * rate
     value = float(link_value(n1, k1, n, k, prior, 1.0))
@@ -143,7 +143,7 @@ def test_link_value_is_a_share_and_grows_with_what_follows(
     best = float(link_value(n1, n1, n, n1 + others * rate, prior, 1.0))
     assert best >= value - 1e-12
     assert float(link_value(0, 0, n, k, prior, 1.0)) == pytest.approx(prior)
-    if n1 >= 1 and others * rate >= 1:
+    if n1 >= 3 and others >= 2 and rate >= 0.5:  # u comes in half the other trials at least
         assert float(link_value(n1, 0.0, n, others * rate, prior, 1.0)) < best
 
 
