@@ -10,8 +10,10 @@ the same bytes of
 ``trials.csv`` and an isomorphic memory graph.
 
 ``lifelong-0`` holds the same for the lifelong method, with today's mechanisms and
-the torch kernel (:func:`portable`), recorded when the method was made: a refactor of
-its plug-in moves none of its numbers either.
+the torch kernel (:func:`portable`), over 200 trials (long enough for its measured
+links to change a choice: the first 151 trials are those of the version without them),
+recorded when its mechanisms last changed: a refactor of its plug-in moves none of its
+numbers either.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from emdb_kg.runs.experiments import run_one, write_trials
 
 SERIES = Path(__file__).parent / "data" / "series"
 TRIALS = 80
+LIFELONG_TRIALS = 200
 
 
 def legacy(config: MethodConfig) -> MethodConfig:
@@ -74,7 +77,7 @@ def test_recorded_lifelong_series_is_reproduced(tmp_path: Path) -> None:
     """The lifelong run writes its recorded trials.csv byte for byte and an isomorphic memory
     (values, retirements and all)."""
     recorded = SERIES / "lifelong-0"
-    result = run_one(portable(preset("lifelong")), 0, trials=TRIALS)
+    result = run_one(portable(preset("lifelong")), 0, trials=LIFELONG_TRIALS)
     trials = write_trials(result.trials, tmp_path / "trials.csv")
     assert trials.read_bytes() == (recorded / "trials.csv").read_bytes()
     expected = Graph().parse(recorded / "ltm.nt", format="nt")

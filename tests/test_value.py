@@ -15,6 +15,8 @@ from rdflib import URIRef
 
 from emdb_kg.config import ABLATIONS, METHODS, PAPER_METHODS, preset
 from emdb_kg.loop.agent import Agent
+from emdb_kg.loop.effectance import ExternalEffectance
+from emdb_kg.loop.learning import Step
 from emdb_kg.loop.value import GoalValues, ValueConfig, link_value
 from emdb_kg.memory.vocab import EMDB
 from emdb_kg.runs.experiments import run_one
@@ -31,7 +33,7 @@ def _agent(**mechanisms: bool) -> tuple[Agent, GoalValues, int, int]:
         "hand closed", origin="environment-effect", own_class=True, effect_dimension=HAND
     )
     k = agent.bank.add_class()
-    pnode = agent.ltm.add_pnode("P1", class_index=k)
+    pnode = agent.ltm.add_pnode(agent._name("pnode"), class_index=k)
     child = agent.new_goal("reach P1", origin="top-down", derived_from=pnode, chain_depth=1)
     agent.ltm.add_subgoal_link(child, parent, origin="top-down", attenuation=0.7)
     agent.refresh_view()
@@ -173,6 +175,139 @@ def test_fading_removes_the_floor_of_a_goal_that_stopped_learning() -> None:
     _trial(agent, values, [])
     assert values.floor_scale(agent, parent) == 0.0
     assert agent.valued_goal_activations()[parent] == 0.0
+
+
+def _teach(agent: Agent, k: int, point: np.ndarray, antipoints: list[np.ndarray]) -> None:
+    """Train class ``k`` until it is active at ``point`` and at none of ``antipoints``."""
+    bank = agent.bank
+    for _ in range(200):
+        bank.add_sample(k, point, True, history=None)
+        for x in antipoints:
+            bank.add_sample(k, x, False, history=None)
+        bank.train_pending()
+        if bank.activation(k, point) > 0.9 and all(bank.activation(k, x) < 0.1 for x in antipoints):
+            return
+    raise AssertionError("the class did not separate its samples")
+
+
+def _handing_over_agent() -> tuple[Agent, GoalValues, int, int, dict[str, np.ndarray]]:
+    """The fading agent of :func:`_agent`, with a mission goal and a goal linked to nothing,
+    each with a C-Node whose P-Node is active only in the state after its own hand-over:
+    the effect goal's and the mission's positions, and the states before a reach and
+    after it, for each destination."""
+    agent, values, parent, _ = _agent(links=True, fade=True)
+    effect = agent.view.goals[parent]
+    before = np.zeros_like(agent.state)
+    after = {"none": before.copy()}
+    for name, dimension in (("mission", 0), ("alone", 1)):
+        after[name] = before.copy()
+        after[name][dimension] = 1.0
+    for state in after.values():
+        state[HAND] = 1.0
+    mission = agent.new_mission_goal("classify", before)
+    alone = agent.new_goal("elsewhere", origin="environment-effect", own_class=True)
+    for goal, name, policy in ((mission, "mission", 0), (alone, "alone", 1)):
+        agent.new_pnode_and_cnode(goal, agent.domain[policy], after[name])
+        others = [before] + [x for n, x in after.items() if n != name]
+        _teach(agent, len(agent.bank) - 1, after[name], others)
+    agent.refresh_view()
+    values.layout(agent)
+    after["before"] = before
+    return agent, values, agent.view.goal_pos[effect], agent.view.goal_pos[mission], after
+
+
+def _step(agent: Agent, before: np.ndarray, after: np.ndarray, **rewards: bool) -> Step:
+    """A step from ``before`` to ``after`` that rewarded the mission drives named."""
+    return Step(
+        before=before,
+        classes_before=np.zeros(len(agent.bank)),
+        goals_before=np.zeros(len(agent.view.goals)),
+        cnodes_before=np.zeros(len(agent.view.cnodes)),
+        drives_before={},
+        executed=agent.domain[0],
+        after=after,
+        classes_after=np.zeros(len(agent.bank)),
+        drive_rewards=dict(rewards),
+    )
+
+
+@given(
+    st.lists(
+        st.sampled_from(["mission", "mission, not taken", "alone", "none"]),
+        min_size=21,
+        max_size=45,
+    )
+)
+@settings(max_examples=10, deadline=None)
+def test_a_goal_takes_the_share_of_activation_its_reaches_hand_over_to_the_mission(
+    handed: list[str],
+) -> None:
+    """An effect goal reached once a trial, whose floor has faded: its activation is the
+    attenuation times the discounted share of its reaches after which the mission's C-Node
+    covered the state and the mission was reached at the next step (shrunk by the prior),
+    times the mission's; a reach after which the mission did not follow, or whose state
+    only a goal that nothing activates covers, counts for nothing."""
+    agent, values, parent, mission, states = _handing_over_agent()
+    before = states["before"]
+    for to in handed:
+        after = states[to.split(",")[0]]
+        values.observe(agent, _step(agent, before, after))
+        values.observe(agent, _step(agent, after, after, classify=to == "mission"))
+        agent.trial += 1
+        values.end_trial(agent)
+    cfg = values.config
+    weights = cfg.decay ** np.arange(1, len(handed) + 1)[::-1]
+    handed_over = np.array([t == "mission" for t in handed])
+    share = float(np.sum(weights * handed_over) / (weights.sum() + cfg.prior_trials))
+    assert values.floor_scale(agent, parent) == 0.0  # its confidence never moved
+    agent._perceived += 1
+    acts = agent.valued_goal_activations()
+    assert acts[mission] > 0.0
+    assert acts[parent] == pytest.approx(agent.config.attenuation * share * acts[mission])
+
+
+def test_a_goal_uses_its_measured_links_only_where_the_graph_brings_it_nothing() -> None:
+    """The effect goal, with nothing above it in the graph, takes its measured link to the
+    mission; its top-down sub-goal, which its graph link reaches, takes the link's share of
+    it, and not its own larger measured link to the mission."""
+    agent, _, parent, mission, _ = _handing_over_agent()
+    child = next(
+        g for g, ups in enumerate(agent.view.goal_parents) if any(p == parent for p, _ in ups)
+    )
+    mission_act = agent.drives["classify"].activation
+    assert mission_act > 0.0
+    handoffs: list[list[tuple[int, float]]] = [[] for _ in agent.view.goals]
+    handoffs[parent] = [(mission, 0.5)]
+    handoffs[child] = [(mission, 1.0)]
+    acts = agent._walk({parent: 0.1}, None, None, handoffs)
+    a = agent.config.attenuation
+    assert acts[parent] == pytest.approx(a * 0.5 * mission_act)
+    assert acts[child] == pytest.approx(a * acts[parent])
+    paper = agent._walk({parent: 0.1})
+    assert paper[parent] == pytest.approx(0.1) and paper[child] == pytest.approx(a * 0.1)
+
+
+def test_a_goal_only_a_measured_link_activates_learns_as_an_active_goal() -> None:
+    """The iteration's activations that rewards and points read are the paper's, raised
+    where a measured link raised the valued ones (and only there)."""
+    agent, values, parent, _, states = _handing_over_agent()
+    for _ in range(values.config.progress_window + 1):
+        values.observe(agent, _step(agent, states["before"], states["mission"]))
+        values.observe(agent, _step(agent, states["mission"], states["mission"], classify=True))
+        agent.trial += 1
+        values.end_trial(agent)
+    effectance = agent.internal["external_effectance"]
+    assert isinstance(effectance, ExternalEffectance)
+    effectance.learned[agent.view.goals[parent]] = True  # learned: no floor in the paper
+    agent.state = states["before"].copy()
+    agent._perceived += 1
+    agent.policy_activations()
+    paper = agent.goal_activations()
+    valued = agent.valued_goal_activations()
+    assert paper[parent] == 0.0 < valued[parent]  # the measured link pulls it
+    assert agent._goals[parent] == pytest.approx(valued[parent])
+    others = np.arange(len(paper)) != parent
+    assert np.array_equal(agent._goals[others], np.maximum(paper, valued)[others])
 
 
 def test_exploiting_a_covering_mission_cnode_silences_the_rest() -> None:

@@ -15,9 +15,10 @@ public implementation (``docs/reference-loop.md``). One iteration:
 2. **Selection.** A softmax with temperature 0.3 over the policies active
    above 0.01 picks one; novelty runs the next world policy of a shuffled cycle.
    The lifelong method chooses by valued activations instead
-   (:mod:`emdb_kg.loop.value`: links weighted by their value, satisfied or
-   retired goals closed, floors faded, a covering mission C-Node exploited);
-   everything else reads the paper's.
+   (:mod:`emdb_kg.loop.value`: links weighted by their value, measured links
+   where the graph brings a goal nothing, satisfied or retired goals closed,
+   floors faded, a covering mission C-Node exploited); everything else reads the
+   paper's, but for a goal only a measured link made active, which learns too.
 3. **Learning** (:mod:`emdb_kg.loop.learning`): rewards, the goals' own classes,
    points and antipoints, new P-Nodes and C-Nodes.
 4. **Discovery.** The internal policies look at the step and at what was
@@ -370,30 +371,51 @@ class Agent:
         floors: dict[int, float],
         gates: np.ndarray | None = None,
         factors: list[list[float]] | None = None,
+        handoffs: list[list[tuple[int, float]]] | None = None,
     ) -> np.ndarray:
         """The walk over every goal, upstream goals first: a goal takes the maximum of its
         drive, its upstream goals' activations at their links' attenuation (times each
-        link's factor, if given) and its floor; a goal whose gate is closed takes none."""
+        link's factor, if given) and its floor; a goal whose gate is closed takes none.
+
+        ``handoffs``: per goal, measured links (goal, share), which a goal uses only where
+        its drive and graph links bring it nothing (after the first sweep); they take the
+        attenuation too, and since they need not follow the graph's order the walk is
+        repeated until nothing changes (a maximum of products below 1: at most one sweep
+        per goal)."""
         view = self.view
         acts = np.zeros(len(view.goals))
-        for g in view.order:
-            if gates is not None and not gates[g]:
-                continue
-            value = 0.0
-            drive = view.goal_drive[g]
-            if drive is not None and drive in self.drives:
-                value = self.drives[drive].activation
-            if factors is None:
-                for parent, attenuation in view.goal_parents[g]:
-                    value = max(value, attenuation * acts[parent])
-            else:
-                for (parent, attenuation), factor in zip(
-                    view.goal_parents[g], factors[g], strict=True
-                ):
-                    value = max(value, attenuation * factor * acts[parent])
-            if g in floors:
-                value = max(value, floors[g])
-            acts[g] = value
+        graph = np.zeros(len(view.goals))
+        measured = self.config.attenuation
+        own: np.ndarray | None = None
+        for _ in range(len(view.goals) if handoffs else 1):
+            before = acts.copy()
+            for g in view.order:
+                if gates is not None and not gates[g]:
+                    continue
+                value = 0.0
+                drive = view.goal_drive[g]
+                if drive is not None and drive in self.drives:
+                    value = self.drives[drive].activation
+                if factors is None:
+                    for parent, attenuation in view.goal_parents[g]:
+                        value = max(value, attenuation * acts[parent])
+                else:
+                    for (parent, attenuation), factor in zip(
+                        view.goal_parents[g], factors[g], strict=True
+                    ):
+                        value = max(value, attenuation * factor * acts[parent])
+                if own is None:
+                    graph[g] = value
+                elif handoffs is not None and own[g]:
+                    for other, share in handoffs[g]:
+                        value = max(value, measured * share * acts[other])
+                if g in floors:
+                    value = max(value, floors[g])
+                acts[g] = value
+            if own is None:
+                own = graph <= 0.0
+            elif np.array_equal(acts, before):
+                break
         return acts
 
     def valued_goal_activations(self, classes: np.ndarray | None = None) -> np.ndarray:
@@ -401,8 +423,10 @@ class Agent:
 
         A link carries its value's share of the upstream activation, a closed goal
         (retired, or satisfied in this state) takes none, and an effect goal's floor is
-        scaled by its learning progress. They steer the choice only: rewards, points and
-        the discovery mechanisms read :meth:`goal_activations`, as in the paper.
+        scaled by its learning progress; a goal also takes, from each goal it hands the
+        state over to, a measured link's share. They steer the choice only: rewards,
+        points and the discovery mechanisms read :meth:`goal_activations`, as in the
+        paper.
         ``classes``: the classes' activations in this state, those the gates read among
         them (evaluated here if not given).
         """
@@ -426,7 +450,7 @@ class Agent:
         )
         if view is self._valued_view and key == self._valued_key:
             return self._valued_walked.copy()
-        acts = self._walk(floors, gates, values.link_factors(self))
+        acts = self._walk(floors, gates, values.link_factors(self), values.handoffs(self))
         self._valued_view, self._valued_key, self._valued_walked = view, key, acts.copy()
         return acts
 
@@ -449,6 +473,14 @@ class Agent:
         chosen = None
         if self.values is not None:  # the lifelong method chooses by the valued goals
             valued = self.valued_goal_activations(classes)
+            learned = np.maximum(goals, valued)
+            if np.any(learned > goals):  # a measured link made a goal active: it learns too
+                wider = self._needed | self._needed_classes(learned)
+                if np.any(wider != self._needed):
+                    self._needed = wider
+                    classes = self.class_activations(wider)
+                self._goals = learned
+                self._cnodes = self._cnode_activations(classes, learned)
             cnodes = self._cnode_activations(classes, valued)
             chosen = self.values.exploiting(self, valued, classes)
         self.exploited = chosen is not None

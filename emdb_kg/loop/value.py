@@ -37,10 +37,32 @@ top-down goal whose P-Node is already active, so its activation cannot rise by t
 delta) is *satisfied*: it brings nothing now, so it takes no activation and passes
 none to its sub-goals (``satisfied``).
 
-These activations steer the *choice* only (``Agent.valued_goal_activations``): the
+**Measured links** (``links``). Bottom-up discovery links a goal under another when
+its classifier estimates say that reaching the first puts the robot where the second's
+C-Nodes apply; some such pairs it never links (a goal "door opened or closed" is not
+inside the P-Node "door open, facing it", since its class holds the closings too), and
+once such an effect goal is learned the paper gives it no floor either: nothing pulls
+it, and the run falls back to novelty. So the same relation is also measured on what
+the robot lives: each reach of an effect goal counts, and so does each goal whose C-Node
+covers the state (its P-Node above ``cover_threshold``) right after the reach and did
+not right before it (every class is evaluated for this, not only those the step read).
+Discounted as the values are, the share of the reaches that handed the state over to a
+goal, shrunk to 0 by ``prior_trials``, is a measured link. A goal uses its measured
+links only where its drive and its graph links bring it nothing in this state (where
+the graph has a route, its links and their values decide; a measured link beside them
+would only compete with them): activation then flows through them at the attenuation
+times that share, as through a graph link (the walk repeats until it settles, since
+measured links need not follow the graph's order). A hand-over to a goal that nothing
+activates carries nothing.
+
+These activations steer the *choice* (``Agent.valued_goal_activations``). The
 rewards, points and antipoints, and the discovery mechanisms, read the paper's
 activations, so that lifelong learns from what it lives what the paper's loop would
-learn, and only what it does with it differs.
+learn, with one exception: a goal that only a measured link makes active learns as an
+active goal (they read the larger of the two activations), since a goal the robot
+pursues but whose C-Nodes never get a point could never widen them to the states it is
+pursued from (a learned effect goal with no floor and no link gets no point in the
+paper's loop, its C-Nodes freeze, and novelty is left to do its work).
 
 **Fading** (``fade``). The floor external effectance puts under an unlearned effect
 goal is scaled by the goal's measured learning progress: the change of its class's
@@ -86,7 +108,8 @@ class ValueConfig:
 
     links: bool = False
     """Value every goal and link from the trials; links carry activation by their value;
-    what stays worthless is retired."""
+    what stays worthless is retired; an effect goal's hand-overs to a mission are
+    measured links where the graph brings it nothing."""
     satisfied: bool = False
     """A goal whose reward cannot come from the current state takes no activation."""
     fade: bool = False
@@ -241,6 +264,7 @@ class GoalValues:
         """Changes whenever a factor, a retirement or a floor scale changed."""
         self._layout: _Layout | None = None
         self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
+        self._handoff_edges: tuple[tuple[int, int], list[list[tuple[int, float]]]] | None = None
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
@@ -250,6 +274,14 @@ class GoalValues:
         self._mission_last: dict[str, int] = {}
         self._step = 0
         self._carried_prior = 1.0
+        self._reaches: dict[str, float] = {}
+        """Per goal: its (discounted) reaches, for the hand-over rates."""
+        self._handoffs: dict[str, dict[str, float]] = {}
+        """Per goal, per goal: the (discounted) reaches that handed the state over to one
+        of the second goal's C-Nodes, which then reached it at the next step."""
+        self._pending: list[tuple[str, set[str]]] = []
+        """The last step's reaches of effect goals, with the goals whose C-Nodes covered
+        the state they left."""
         self.retirements: list[dict[str, Any]] = []
 
     # ------------------------------------------------------------ layout
@@ -322,6 +354,32 @@ class GoalValues:
             factors[child].append(value)
         return factors
 
+    def handoffs(self, agent: Agent) -> list[list[tuple[int, float]]] | None:
+        """Per goal, the measured links the walk may add (module docstring): for an effect
+        goal, (goal it hands the state over to, the share of its reaches that did, shrunk
+        to 0 by ``prior_trials``); None without values."""
+        if not self.config.links:
+            return None
+        layout = self.layout(agent)
+        if self._handoff_edges is not None and self._handoff_edges[0] == (
+            id(layout),
+            self.version,
+        ):
+            return self._handoff_edges[1]
+        view = layout.view
+        edges: list[list[tuple[int, float]]] = [[] for _ in view.goals]
+        for key, counts in self._handoffs.items():
+            g = view.goal_pos.get(URIRef(key))
+            if g is None:
+                continue
+            reaches = self._reaches.get(key, 0.0) + self.config.prior_trials
+            for other, m in sorted(counts.items()):
+                h = view.goal_pos.get(URIRef(other))
+                if h is not None and m > 0.0:
+                    edges[g].append((h, m / reaches))
+        self._handoff_edges = ((id(layout), self.version), edges)
+        return edges
+
     def gates(self, agent: Agent, classes: np.ndarray) -> np.ndarray:
         """(G,) bool: the goals that may take activation now (not retired, not satisfied).
 
@@ -382,12 +440,46 @@ class GoalValues:
     # ------------------------------------------------------------ evidence
 
     def observe(self, agent: Agent, step: Step) -> None:
-        """Record which goals (and missions) the step rewarded, for this trial's evidence."""
+        """Record which goals (and missions) the step rewarded, for this trial's evidence,
+        and where the reached effect goals handed the state over to."""
         if not self.config.links:
             return
         layout = self.layout(agent)
+        reached = _reached(agent, layout, step)
         missions = [m for m, rewarded in step.drive_rewards.items() if rewarded]
-        self.reached(_reached(agent, layout, step).tolist(), missions)
+        self.reached(reached.tolist(), missions)
+        self._observe_handoffs(agent, layout, step, reached)
+
+    def _observe_handoffs(
+        self, agent: Agent, layout: _Layout, step: Step, reached: np.ndarray
+    ) -> None:
+        """Count the hand-overs the last step's reaches led to (a mission whose C-Node
+        covered the state after the reach and which this step rewarded); then, for every
+        effect goal this step reached, count the reach and note the missions whose
+        C-Nodes cover the state now (their classes evaluated whether or not the step read
+        them)."""
+        view = layout.view
+        if self._pending:
+            now = {str(view.goals[h]) for h in reached.tolist()}
+            for key, waiting in self._pending:
+                counts = self._handoffs.setdefault(key, {})
+                for other in sorted(waiting & now):
+                    counts[other] = counts.get(other, 0.0) + 1.0
+            self._pending = []
+        hit = np.intersect1d(reached, layout.effect_goal)
+        if not hit.size:
+            return
+        covering: set[int] = set()
+        mission = layout.mission_goal[view.cnode_goal] if view.cnodes else np.zeros(0, bool)
+        if mission.any():
+            classes = agent.bank.activations(step.after)
+            k = view.pnode_class[view.cnode_pnode[mission]]
+            goals = view.cnode_goal[mission]
+            covering = set(goals[classes[k] > self.config.cover_threshold].tolist())
+        for g in hit.tolist():
+            key = str(view.goals[g])
+            self._reaches[key] = self._reaches.get(key, 0.0) + 1.0
+            self._pending.append((key, {str(view.goals[h]) for h in covering - {g}}))
 
     def reached(self, goals: list[int], missions: list[str]) -> None:
         """One more step of the trial, which rewarded ``goals`` (positions in the current
@@ -429,12 +521,14 @@ class GoalValues:
                 mission_last >= first,
                 np.full(n, np.isfinite(mission_last)),
             )
+            self._decay_handoffs()
             self._refresh_values()
             self._retire(agent, layout)
         if cfg.fade:
             self._measure_progress(agent)
             self.version += 1
         self._first, self._last, self._mission_last, self._step = {}, {}, {}, 0
+        self._pending = []
 
     def _retire(self, agent: Agent, layout: _Layout) -> None:
         """Retire what stays worthless over enough evidence; restore what climbs back."""
@@ -485,6 +579,14 @@ class GoalValues:
                     )
                 else:
                     agent.ltm.end_retirement(subject, ordinal=ordinal, trial=agent.trial)
+
+    def _decay_handoffs(self) -> None:
+        """The hand-over evidence so far counts ``decay`` as much at every trial."""
+        decay = self.config.decay
+        self._reaches = {k: n * decay for k, n in self._reaches.items()}
+        self._handoffs = {
+            k: {h: m * decay for h, m in counts.items()} for k, counts in self._handoffs.items()
+        }
 
     def _measure_progress(self, agent: Agent) -> None:
         """Every effect goal's floor scale: its confidence's change over the window."""
@@ -543,6 +645,8 @@ class GoalValues:
             "goals": self.goals.state(),
             "history": {k: list(v) for k, v in self._history.items()},
             "fade": dict(self._fade),
+            "reaches": dict(self._reaches),
+            "handoffs": {k: dict(v) for k, v in self._handoffs.items()},
             "retirements": list(self.retirements),
         }
 
@@ -552,6 +656,11 @@ class GoalValues:
         self.goals.restore(state["goals"])
         self._history = {str(k): [float(x) for x in v] for k, v in state["history"].items()}
         self._fade = {str(k): float(v) for k, v in state["fade"].items()}
+        self._reaches = {str(k): float(v) for k, v in state.get("reaches", {}).items()}
+        self._handoffs = {
+            str(k): {str(h): float(m) for h, m in v.items()}
+            for k, v in state.get("handoffs", {}).items()
+        }
         self.retirements = list(state["retirements"])
         self._layout = None
 
