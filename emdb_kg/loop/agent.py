@@ -414,6 +414,8 @@ class Agent:
                 acts[g] = value
             if own is None:
                 own = graph <= 0.0
+                if handoffs is None or not any(handoffs[g] for g in np.flatnonzero(own)):
+                    break  # no goal takes a measured link: the first sweep is the walk
             elif np.array_equal(acts, before):
                 break
         return acts

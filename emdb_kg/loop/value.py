@@ -472,8 +472,10 @@ class GoalValues:
         covering: set[int] = set()
         mission = layout.mission_goal[view.cnode_goal] if view.cnodes else np.zeros(0, bool)
         if mission.any():
-            classes = agent.bank.activations(step.after)
             k = view.pnode_class[view.cnode_pnode[mission]]
+            needed = np.zeros(len(agent.bank), dtype=bool)
+            needed[k] = True  # the missions' P-Nodes only (the same bits as a whole forward)
+            classes = agent.bank.activations(step.after, needed)
             goals = view.cnode_goal[mission]
             covering = set(goals[classes[k] > self.config.cover_threshold].tolist())
         for g in hit.tolist():
