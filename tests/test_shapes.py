@@ -21,6 +21,7 @@ def _valid_memory() -> LongTermMemory:
     ltm.add_cnode("C1", goal=g1, pnode=p1, policy=policy, world_model=world)
     ltm.add_subgoal_link(g2, g1, origin="top-down")
     ltm.set_containment(subset=p1, superset=g1, score=0.95, support=12)
+    ltm.set_handover(g2, g1, value=0.5, evidence=3.0)
     return ltm
 
 
@@ -79,6 +80,14 @@ def _link_without_to(ltm: LongTermMemory) -> None:
     ltm.graph.remove((_iri(ltm, "link", "G2--G1"), EMDB.linkTo, None))
 
 
+def _handover_without_to(ltm: LongTermMemory) -> None:
+    ltm.graph.remove((_iri(ltm, "handover", "G2--G1"), EMDB.linkTo, None))
+
+
+def _handover_share_above_one(ltm: LongTermMemory) -> None:
+    ltm.graph.set((_iri(ltm, "handover", "G2--G1"), EMDB.value, Literal(1.5)))
+
+
 def _goal_sub_goal_of_itself(ltm: LongTermMemory) -> None:
     g1 = _iri(ltm, "goal", "G1")
     ltm.graph.add((g1, EMDB.subGoalOf, g1))
@@ -108,6 +117,8 @@ VIOLATIONS: list[tuple[Callable[[LongTermMemory], None], str]] = [
     ),
     (_link_without_origin, "A sub-goal link must have exactly one origin."),
     (_link_without_to, "A sub-goal link must have exactly one 'to' goal."),
+    (_handover_without_to, "A hand-over must have exactly one 'to' goal."),
+    (_handover_share_above_one, "A value must be one xsd:double in [0, 1]."),
     (_goal_sub_goal_of_itself, "A goal must not be a sub-goal of itself."),
     (_goal_without_origin, "A goal must have exactly one origin."),
 ]

@@ -266,6 +266,25 @@ def test_a_goal_takes_the_share_of_activation_its_reaches_hand_over_to_the_missi
     assert acts[parent] == pytest.approx(agent.config.attenuation * share * acts[mission])
 
 
+def test_a_measured_link_is_written_as_a_hand_over_that_validates() -> None:
+    """The memory keeps every measured link with its share and evidence (named query
+    ``goal_values``, kind "handover"), and conforms to the shapes."""
+    agent, values, parent, mission, states = _handing_over_agent()
+    for _ in range(5):
+        values.observe(agent, _step(agent, states["before"], states["mission"]))
+        values.observe(agent, _step(agent, states["mission"], states["mission"], classify=True))
+        agent.trial += 1
+        values.end_trial(agent)
+    values.write(agent)
+    rows = [r for r in agent.ltm.query("goal_values").values() if r["kind"] == "handover"]
+    assert len(rows) == 1
+    (share,) = [s for h, s in (values.handoffs(agent) or [])[parent] if h == mission]
+    assert URIRef(rows[0]["goal"]) == agent.view.goals[parent]
+    assert URIRef(rows[0]["upstream"]) == agent.view.goals[mission]
+    assert float(rows[0]["value"]) == pytest.approx(share)
+    assert agent.ltm.validate().conforms
+
+
 def test_a_goal_uses_its_measured_links_only_where_the_graph_brings_it_nothing() -> None:
     """The effect goal, with nothing above it in the graph, takes its measured link to the
     mission; its top-down sub-goal, which its graph link reaches, takes the link's share of

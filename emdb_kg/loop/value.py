@@ -610,7 +610,8 @@ class GoalValues:
     # ------------------------------------------------------------ what the graph keeps
 
     def write(self, agent: Agent) -> None:
-        """Write every link's and goal's value and evidence into the memory."""
+        """Write every link's and goal's value and evidence, and every measured link (an
+        ``emdb:HandOver``), into the memory."""
         if not self.config.links:
             return
         layout = self.layout(agent)
@@ -630,6 +631,14 @@ class GoalValues:
                 value=1.0 if mission else float(self._goal_values[row]),
                 evidence=float(self.goals.counts[row, 0]),
             )
+        for g, edges in enumerate(self.handoffs(agent) or []):
+            for h, share in edges:
+                ltm.set_handover(
+                    view.goals[g],
+                    view.goals[h],
+                    value=share,
+                    evidence=self._reaches.get(str(view.goals[g]), 0.0),
+                )
 
     def adopt(self, agent: Agent) -> None:
         """A carried memory: its values are estimated again in the new task; its links start

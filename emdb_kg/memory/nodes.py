@@ -305,6 +305,26 @@ class NodeWriters(MemoryBase):
             structural=False,
         )
 
+    def set_handover(
+        self, goal: URIRef, mission: URIRef, *, value: float, evidence: float
+    ) -> URIRef:
+        """Record a measured link of the lifelong method (an ``emdb:HandOver``): the share
+        of ``goal``'s reaches that handed the state over to ``mission``'s C-Nodes, and the
+        discounted reaches behind it; written again, the new share replaces the old."""
+        node = self.iri("handover", f"{local(goal)}--{local(mission)}")
+        self._write(
+            add=[
+                (node, RDF_TYPE, EMDB.HandOver),
+                (node, EMDB.linkFrom, goal),
+                (node, EMDB.linkTo, mission),
+                (node, EMDB.value, min(1.0, max(0.0, float(value)))),
+                (node, EMDB.valueEvidence, max(0.0, float(evidence))),
+            ],
+            remove=[(node, EMDB.value, None), (node, EMDB.valueEvidence, None)],
+            structural=False,
+        )
+        return node
+
     def retirement_iri(self, subject: URIRef, ordinal: int) -> URIRef:
         """The stable IRI of the ``ordinal``-th retirement (from 1) of a goal or link."""
         return self.iri("retirement", f"{local(subject)}--{int(ordinal)}")

@@ -49,6 +49,7 @@ class EMDB(DefinedNamespace):
     Origin: URIRef
     DiscardReason: URIRef
     Retirement: URIRef
+    HandOver: URIRef
 
     # origins
     Innate: URIRef
