@@ -4,10 +4,14 @@ For each world it runs ``combined`` and ``lifelong`` in turn, ``--repeats`` time
 (A B A B ...), in this one process and thread, and times each run's CPU time
 (``time.process_time``, which another process's load moves less than the wall clock) and
 its iterations (policy steps). It prints, per world, the best CPU milliseconds per
-iteration of each method and their ratio. The runs are the same seeds the benchmarks use,
-shorter: the fruit shop's first ``--trials`` trials, DoorKey-5x5's first ``--episodes``.
+iteration of each method and their ratio, twice: the whole run, and the agent alone (the
+CPU time spent inside the world's ``reset`` and ``step`` taken out). The second is what
+the method costs: a world's reset is paid once an episode, so a method whose episodes are
+shorter pays more of it per iteration (in DoorKey a reset costs about as much as four
+iterations of the agent). The runs are the same seeds the benchmarks use, shorter: the
+fruit shop's first ``--trials`` trials, DoorKey-5x5's first ``--episodes``.
 
-Run: ``python bench/lifelong_bench.py`` (about two minutes on one core).
+Run: ``python bench/lifelong_bench.py`` (about three minutes on one core).
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import argparse
 import platform
 import time
 from collections.abc import Callable
+from typing import Any
 
 import torch
 
@@ -35,17 +40,40 @@ def _cpu() -> str:
     return platform.processor() or "unknown CPU"
 
 
-def _fruit(method: str, trials: int) -> tuple[float, int]:
-    start = time.process_time()
-    result = run_one(preset(method), 0, trials=trials)
-    return time.process_time() - start, sum(r.iterations for r in result.trials)
+class _TimedWorld:
+    """A world whose ``reset`` and ``step`` add their CPU time to ``seconds``; everything
+    else is the wrapped world's."""
+
+    def __init__(self, world: Any) -> None:
+        self.world = world
+        self.seconds = 0.0
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "world":
+            raise AttributeError(name)
+        return getattr(self.world, name)
+
+    def reset(self, *args: Any, **kwargs: Any) -> Any:
+        start = time.process_time()
+        try:
+            return self.world.reset(*args, **kwargs)
+        finally:
+            self.seconds += time.process_time() - start
+
+    def step(self, *args: Any, **kwargs: Any) -> Any:
+        start = time.process_time()
+        try:
+            return self.world.step(*args, **kwargs)
+        finally:
+            self.seconds += time.process_time() - start
 
 
-def _doorkey(method: str, episodes: int) -> tuple[float, int]:
-    world = make_world("minigrid:MiniGrid-DoorKey-5x5-v0", trials=episodes)
+def _timed(method: str, world_name: str, trials: int) -> tuple[float, float, int]:
+    """CPU seconds of the run, of the world within it, and the iterations."""
+    world = _TimedWorld(make_world(world_name, trials=trials))
     start = time.process_time()
-    result = run_one(preset(method), 0, trials=episodes, world=world)
-    return time.process_time() - start, sum(r.iterations for r in result.trials)
+    result = run_one(preset(method), 0, trials=trials, world=world)
+    return time.process_time() - start, world.seconds, sum(r.iterations for r in result.trials)
 
 
 def main() -> None:
@@ -55,20 +83,29 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    worlds: dict[str, Callable[[str], tuple[float, int]]] = {
-        "fruit shop": lambda m: _fruit(m, args.trials),
-        "DoorKey-5x5": lambda m: _doorkey(m, args.episodes),
+    worlds: dict[str, Callable[[str], tuple[float, float, int]]] = {
+        "fruit shop": lambda m: _timed(m, "fruit-shop", args.trials),
+        "DoorKey-5x5": lambda m: _timed(m, "minigrid:MiniGrid-DoorKey-5x5-v0", args.episodes),
     }
     print(f"CPU: {_cpu()}; best of {args.repeats} alternating runs, CPU ms per iteration")
-    print(f"{'world':<14} {'combined':>10} {'lifelong':>10} {'ratio':>7}")
+    print(
+        f"{'world':<14} {'measured':<12} {'combined':>10} {'lifelong':>10} {'ratio':>7}"
+        f" {'iterations (combined, lifelong)':>32}"
+    )
     for name, run in worlds.items():
-        best = {"combined": float("inf"), "lifelong": float("inf")}
+        best = {m: {"run": float("inf"), "agent": float("inf")} for m in ("combined", "lifelong")}
+        counts = {}
         for _ in range(args.repeats):
-            for method in best:
-                seconds, iterations = run(method)
-                best[method] = min(best[method], 1e3 * seconds / max(1, iterations))
-        ratio = best["lifelong"] / best["combined"]
-        print(f"{name:<14} {best['combined']:>10.3f} {best['lifelong']:>10.3f} {ratio:>7.2f}")
+            for method, times in best.items():
+                seconds, in_world, iterations = run(method)
+                counts[method] = iterations
+                per = 1e3 / max(1, iterations)
+                times["run"] = min(times["run"], seconds * per)
+                times["agent"] = min(times["agent"], (seconds - in_world) * per)
+        for part, label in (("run", "whole run"), ("agent", "agent alone")):
+            a, b = best["combined"][part], best["lifelong"][part]
+            its = f"{counts['combined']}, {counts['lifelong']}"
+            print(f"{name:<14} {label:<12} {a:>10.3f} {b:>10.3f} {b / a:>7.2f} {its:>32}")
 
 
 if __name__ == "__main__":
