@@ -35,6 +35,9 @@ LINK_STYLES: dict[str, dict[str, object]] = {
 }
 RETIRED_STYLE: dict[str, object] = {"color": "#c8c8c8", "dashes": [2, 7]}
 """A retired link (the lifelong method): light and dotted, still drawn."""
+HANDOVER_STYLE: dict[str, object] = {"color": "#2ca02c", "dashes": [10, 5]}
+"""A measured link (the lifelong method's ``emdb:HandOver``): green, long dashes, as wide
+as its share; not a sub-goal link, so it does not set the goals' levels."""
 
 
 def value_width(value: float) -> float:
@@ -79,17 +82,16 @@ def _levels(edges: Sequence[tuple[str, str]], nodes: Sequence[str]) -> dict[str,
 def goal_tree_html(ltm: LongTermMemory, path: str | Path, *, title: str = "") -> dict[str, int]:
     """Write the memory's goal tree as a self-contained HTML page.
 
-    Returns the counts drawn: ``{"nodes": ..., "edges": ..., "bottom_up": ...}``.
+    Returns the counts drawn: ``{"nodes": ..., "edges": ..., "bottom_up": ...}``, and
+    ``"handovers"`` when the memory holds measured links (the lifelong method).
     """
     from pyvis.network import Network
 
     goals = ltm.query("goals").values()
     edges = ltm.query("goal_tree").values()
-    valued = {
-        (row["goal"], row["upstream"]): row
-        for row in ltm.query("goal_values").values()
-        if row["kind"] == "link"
-    }
+    rows = ltm.query("goal_values").values()
+    valued = {(row["goal"], row["upstream"]): row for row in rows if row["kind"] == "link"}
+    handovers = [row for row in rows if row["kind"] == "handover"]
     ids = [row["goal"] for row in goals]
     level = _levels([(e["child"], e["parent"]) for e in edges], ids)
     net = Network(
@@ -131,6 +133,16 @@ def goal_tree_html(ltm: LongTermMemory, path: str | Path, *, title: str = "") ->
         bottom_up += edge["origin"] == str(EMDB.BottomUp)
         # drawn from the upstream goal down to its sub-goal, as in the paper's figures
         net.add_edge(edge["parent"], edge["child"], title=title, **style)
+    handovers = [h for h in handovers if h["goal"] in drawn_ids and h["upstream"] in drawn_ids]
+    for row in handovers:
+        share = float(row["value"])
+        net.add_edge(
+            row["upstream"],
+            row["goal"],
+            title=f"measured hand-over: share {share:.2f} of {float(row['evidence']):.1f} reaches",
+            width=value_width(share),
+            **HANDOVER_STYLE,
+        )
     net.set_options(
         json.dumps(
             {
@@ -153,14 +165,18 @@ def goal_tree_html(ltm: LongTermMemory, path: str | Path, *, title: str = "") ->
         )
     )
     html = _offline(net.generate_html(notebook=False))
-    html = html.replace("<body>", "<body>\n" + _legend(title, valued=bool(valued)), 1)
+    legend = _legend(title, valued=bool(valued), handovers=bool(handovers))
+    html = html.replace("<body>", "<body>\n" + legend, 1)
     out = Path(path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(html, encoding="utf-8")
     except OSError as exc:
         raise InputError(f"cannot write {out}: {exc.strerror or exc}") from exc
-    return {"nodes": len(goals), "edges": len(edges), "bottom_up": int(bottom_up)}
+    counts = {"nodes": len(goals), "edges": len(edges), "bottom_up": int(bottom_up)}
+    if handovers:
+        counts["handovers"] = len(handovers)
+    return counts
 
 
 _EXTERNAL = re.compile(
@@ -175,7 +191,7 @@ def _offline(html: str) -> str:
     return _EXTERNAL.sub("", html)
 
 
-def _legend(title: str, *, valued: bool = False) -> str:
+def _legend(title: str, *, valued: bool = False, handovers: bool = False) -> str:
     """A heading and a colour key above the network (static HTML, no scripts)."""
     from html import escape
 
@@ -197,6 +213,11 @@ def _legend(title: str, *, valued: bool = False) -> str:
         links += (
             '<span style="margin-left:18px;color:#999999">&middot; &middot; &middot; retired link'
             "</span>; a link's width is its value"
+        )
+    if handovers:
+        links += (
+            '<span style="margin-left:18px;color:#2ca02c">&#8212; &#8212; measured hand-over'
+            "</span> (its width is its share)"
         )
     heading = f"<h3 style='margin:6px 10px'>{escape(title)}</h3>" if title else ""
     return (

@@ -63,3 +63,20 @@ def test_goal_tree_draws_value_as_width_and_retired_links_dashed(tmp_path: Path)
     assert '"dashes": [2, 7]' in html
     assert "retired at trial 40" in html
     assert "retired link" in html  # the legend says so
+
+
+def test_goal_tree_draws_measured_hand_overs_apart_from_links(tmp_path: Path) -> None:
+    """A hand-over is drawn green and long-dashed, from the mission down to the goal, as
+    wide as its share, with its share in its tooltip; the graph's links are drawn as
+    before."""
+    ltm = build_demo_memory()
+    links = ltm.query("goal_tree").values()
+    child, parent = URIRef(links[0]["child"]), URIRef(links[0]["parent"])
+    ltm.set_handover(child, parent, value=0.4, evidence=7.5)
+    counts = goal_tree_html(ltm, tmp_path / "tree.html")
+    html = (tmp_path / "tree.html").read_text()
+    assert counts == {"nodes": 3, "edges": 2, "bottom_up": 1, "handovers": 1}
+    assert '"dashes": [10, 5]' in html
+    assert f'"width": {value_width(0.4)}' in html
+    assert "measured hand-over: share 0.40 of 7.5 reaches" in html
+    assert "measured hand-over</span>" in html  # the legend says so
