@@ -407,9 +407,10 @@ def _cmd_viz(args: argparse.Namespace) -> int:
         raise InputError(f"--out {args.out} would overwrite the memory it draws")
     memory = _load(args)
     counts = goal_tree_html(memory, args.out, title=f"Goal tree of {args.file}")
+    handovers = f", {counts['handovers']} measured hand-overs" if "handovers" in counts else ""
     print(
         f"wrote {args.out}: {counts['nodes']} goals, {counts['edges']} links "
-        f"({counts['bottom_up']} bottom-up)"
+        f"({counts['bottom_up']} bottom-up){handovers}"
     )
     return 0
 
