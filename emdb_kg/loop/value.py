@@ -43,17 +43,19 @@ C-Nodes apply; some such pairs it never links (a goal "door opened or closed" is
 inside the P-Node "door open, facing it", since its class holds the closings too), and
 once such an effect goal is learned the paper gives it no floor either: nothing pulls
 it, and the run falls back to novelty. So the same relation is also measured on what
-the robot lives: each reach of an effect goal counts, and so does each goal whose C-Node
-covers the state (its P-Node above ``cover_threshold``) right after the reach and did
-not right before it (every class is evaluated for this, not only those the step read).
-Discounted as the values are, the share of the reaches that handed the state over to a
-goal, shrunk to 0 by ``prior_trials``, is a measured link. A goal uses its measured
-links only where its drive and its graph links bring it nothing in this state (where
+the robot lives, for the hand-overs that matter most, from an effect goal to a mission:
+each reach of an effect goal counts, and it is a hand-over to a mission when, right after
+the reach, one of that mission's C-Nodes covers the state (its P-Node above
+``cover_threshold``; the missions' P-Nodes are evaluated for this whether or not the step
+read them) and the mission is reached at the next step. Discounted as the values are,
+the share of an effect goal's reaches that handed over to a mission, shrunk to 0 by
+``prior_trials``, is a measured link from that goal to that mission. A goal uses its
+measured links only where its drive and its graph links bring it nothing in this state (where
 the graph has a route, its links and their values decide; a measured link beside them
 would only compete with them): activation then flows through them at the attenuation
 times that share, as through a graph link (the walk repeats until it settles, since
-measured links need not follow the graph's order). A hand-over to a goal that nothing
-activates carries nothing.
+measured links need not follow the graph's order). A mission whose drive is off
+carries nothing through them.
 
 These activations steer the *choice* (``Agent.valued_goal_activations``). The
 rewards, points and antipoints, and the discovery mechanisms, read the paper's
@@ -241,6 +243,10 @@ class _Layout:
     topdown_class: np.ndarray
     effect_goal: np.ndarray
     effect_dim: np.ndarray
+    mission_cnode_goal: np.ndarray
+    """The goals of the missions' C-Nodes (one entry per such C-Node) ..."""
+    mission_cnode_class: np.ndarray
+    """... and their P-Nodes' classes, which the hand-overs read."""
 
 
 def _link_key(child: URIRef, parent: URIRef) -> str:
@@ -303,6 +309,8 @@ class GoalValues:
         goal_keys = [str(g) for g in view.goals]
         topdown = np.array([p is not None for p in view.goal_derived], dtype=bool)
         effect = [(g, d) for g, d in view.effect_goals]
+        missions = np.array([d is not None for d in view.goal_drive], dtype=bool)
+        mission = missions[view.cnode_goal] if view.cnodes else np.zeros(0, dtype=bool)
         old = self._layout
         layout = _Layout(
             view=view,
@@ -310,12 +318,18 @@ class GoalValues:
             link_parent=np.array(parents, dtype=np.int64),
             link_rows=self.links.positions(link_keys, self._carried_prior),
             goal_rows=self.goals.positions(goal_keys, self._carried_prior),
-            mission_goal=np.array([d is not None for d in view.goal_drive], dtype=bool),
+            mission_goal=missions,
             drive_goals=[(g, d) for g, d in enumerate(view.goal_drive) if d is not None],
             topdown=topdown,
             topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
             effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
             effect_dim=np.array([d for _, d in effect], dtype=np.int64),
+            mission_cnode_goal=view.cnode_goal[mission] if view.cnodes else np.zeros(0, np.int64),
+            mission_cnode_class=(
+                view.pnode_class[view.cnode_pnode[mission]]
+                if view.cnodes
+                else np.zeros(0, np.int64)
+            ),
         )
         if old is not None:  # this trial's reaches move to the new positions
             moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
@@ -470,14 +484,13 @@ class GoalValues:
         if not hit.size:
             return
         covering: set[int] = set()
-        mission = layout.mission_goal[view.cnode_goal] if view.cnodes else np.zeros(0, bool)
-        if mission.any():
-            k = view.pnode_class[view.cnode_pnode[mission]]
+        k = layout.mission_cnode_class
+        if k.size:
             needed = np.zeros(len(agent.bank), dtype=bool)
             needed[k] = True  # the missions' P-Nodes only (the same bits as a whole forward)
             classes = agent.bank.activations(step.after, needed)
-            goals = view.cnode_goal[mission]
-            covering = set(goals[classes[k] > self.config.cover_threshold].tolist())
+            cover = classes[k] > self.config.cover_threshold
+            covering = set(layout.mission_cnode_goal[cover].tolist())
         for g in hit.tolist():
             key = str(view.goals[g])
             self._reaches[key] = self._reaches.get(key, 0.0) + 1.0
