@@ -238,11 +238,18 @@ class _Layout:
     mission_goal: np.ndarray
     drive_goals: list[tuple[int, str]]
     """(position, drive) of every goal a mission drive feeds."""
-    topdown: np.ndarray
-    """(G,) bool: the goals rewarded by their P-Node's rise."""
+    topdown_goal: np.ndarray
+    """The positions of the goals rewarded by their P-Node's rise ..."""
     topdown_class: np.ndarray
+    """... and their P-Nodes' classes."""
+    cnode_class: np.ndarray
+    """Every C-Node's P-Node's class."""
+    mission_cnode: np.ndarray
+    """(C,) bool: the C-Nodes of mission goals."""
     effect_goal: np.ndarray
     effect_dim: np.ndarray
+    is_effect: np.ndarray
+    """(G,) bool: ``effect_goal`` as a mask."""
     mission_cnode_goal: np.ndarray
     """The goals of the missions' C-Nodes (one entry per such C-Node) ..."""
     mission_cnode_class: np.ndarray
@@ -271,6 +278,7 @@ class GoalValues:
         self._layout: _Layout | None = None
         self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
         self._handoff_edges: tuple[tuple[int, int], list[list[tuple[int, float]]]] | None = None
+        self._scales: tuple[tuple[int, int], list[float]] | None = None
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
@@ -320,10 +328,15 @@ class GoalValues:
             goal_rows=self.goals.positions(goal_keys, self._carried_prior),
             mission_goal=missions,
             drive_goals=[(g, d) for g, d in enumerate(view.goal_drive) if d is not None],
-            topdown=topdown,
+            topdown_goal=np.flatnonzero(topdown),
             topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
+            cnode_class=(
+                view.pnode_class[view.cnode_pnode] if view.cnodes else np.zeros(0, np.int64)
+            ),
+            mission_cnode=mission,
             effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
             effect_dim=np.array([d for _, d in effect], dtype=np.int64),
+            is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
             mission_cnode_goal=view.cnode_goal[mission] if view.cnodes else np.zeros(0, np.int64),
             mission_cnode_class=(
                 view.pnode_class[view.cnode_pnode[mission]]
@@ -408,10 +421,10 @@ class GoalValues:
             if layout.effect_goal.size:
                 present = rule.present_all(agent.state[layout.effect_dim])
                 open_[layout.effect_goal[present]] = False
-            if layout.topdown.any():
+            if layout.topdown_goal.size:
                 delta = agent.topdown_delta
                 risen = classes[layout.topdown_class] >= 1.0 - delta
-                open_[np.flatnonzero(layout.topdown)[risen]] = False
+                open_[layout.topdown_goal[risen]] = False
         return open_
 
     def needed_classes(self, agent: Agent) -> np.ndarray:
@@ -423,9 +436,20 @@ class GoalValues:
 
     def floor_scale(self, agent: Agent, g: int) -> float:
         """The share of its exploration floor goal ``g`` keeps (1 without fading)."""
-        if not self.config.fade:
-            return 1.0
-        return self._fade.get(str(agent.view.goals[g]), 1.0)
+        return self.floor_scales(agent)[g]
+
+    def floor_scales(self, agent: Agent) -> list[float]:
+        """Every goal's :meth:`floor_scale`, by position (kept while nothing changed)."""
+        layout = self.layout(agent)
+        if self._scales is not None and self._scales[0] == (id(layout), self.version):
+            return self._scales[1]
+        goals = layout.view.goals
+        if self.config.fade:
+            scales = [self._fade.get(str(goal), 1.0) for goal in goals]
+        else:
+            scales = [1.0] * len(goals)
+        self._scales = ((id(layout), self.version), scales)
+        return scales
 
     def exploiting(self, agent: Agent, goals: np.ndarray, classes: np.ndarray) -> np.ndarray | None:
         """(C,) bool: the C-Nodes to choose from when a mission's C-Node covers the state
@@ -437,15 +461,15 @@ class GoalValues:
         if not view.cnodes:
             return None
         layout = self.layout(agent)
-        mission = layout.mission_goal[view.cnode_goal]
-        mission &= goals[view.cnode_goal] > agent.config.activation_threshold
+        thr = agent.config.activation_threshold
+        mission = layout.mission_cnode & (goals[view.cnode_goal] > thr)
         if not mission.any():
             return None
-        pnode_act = classes[view.pnode_class[view.cnode_pnode]]
+        pnode_act = classes[layout.cnode_class]
         covering = mission & (pnode_act > self.config.cover_threshold)
         if not covering.any():
             return None
-        confidence = agent.bank.confidence()[view.pnode_class[view.cnode_pnode]]
+        confidence = agent.bank.confidence()[layout.cnode_class]
         best = float(np.max(np.where(covering, confidence, 0.0)))
         if agent.rng.random() < 1.0 - best:
             return None  # explore: the measured share of the time
@@ -480,7 +504,7 @@ class GoalValues:
                 for other in sorted(waiting & now):
                     counts[other] = counts.get(other, 0.0) + 1.0
             self._pending = []
-        hit = np.intersect1d(reached, layout.effect_goal)
+        hit = reached[layout.is_effect[reached]]  # ascending, as ``reached`` is
         if not hit.size:
             return
         covering: set[int] = set()
@@ -488,7 +512,7 @@ class GoalValues:
         if k.size:
             needed = np.zeros(len(agent.bank), dtype=bool)
             needed[k] = True  # the missions' P-Nodes only (the same bits as a whole forward)
-            classes = agent.bank.activations(step.after, needed)
+            classes = agent.classes_at_least(step.after, needed)
             cover = classes[k] > self.config.cover_threshold
             covering = set(layout.mission_cnode_goal[cover].tolist())
         for g in hit.tolist():
@@ -701,8 +725,8 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> np.ndarray:
         rule = agent.effect_rule
         present = rule.present_all(before)
         hit[layout.effect_goal] |= ~present & rule.jumped(before, after)
-    if layout.topdown.any():
+    if layout.topdown_goal.size:
         k = layout.topdown_class
         rise = step.classes_after[k] - step.classes_before[k]
-        hit[np.flatnonzero(layout.topdown)] |= rise > agent.topdown_delta
+        hit[layout.topdown_goal] |= rise > agent.topdown_delta
     return np.flatnonzero(hit)
