@@ -279,6 +279,19 @@ class TaxiWorld:
 
         return fewest_steps(self._start, lambda s: s, moves, limit=limit)
 
+    def next_macro(self) -> str:
+        """The macro a shortest delivery runs next from the current state: drive to the
+        waiting passenger, pick them up, drive to the destination, drop them off (the
+        macros drive by shortest paths, so this is shortest in primitive steps too)."""
+        row, col, passenger, destination = self.decode(self.state)
+        if passenger == ABOARD:
+            target, act = destination, "drop_off"
+        else:
+            target, act = passenger, "pick_up"
+        if self.locs[target] == (row, col):
+            return act
+        return f"go_to_{LANDMARKS[target]}"
+
     def optimum(self) -> int | None:
         """The fewest policy steps from the reset state to delivery."""
         key = ("policy", self._start)

@@ -111,6 +111,23 @@ def test_the_macros_deliver_and_the_oracle_agrees() -> None:
         assert primitive_optimum == primitive  # the macros' moves are shortest paths
 
 
+def test_following_the_next_macro_delivers_in_the_fewest_steps() -> None:
+    """Running :meth:`TaxiWorld.next_macro` at every step delivers in the optimum's policy
+    and primitive steps, from every fare."""
+    world = _seeded(seed=5)
+    for trial in range(1, 31):
+        world.reset(trial, missions=ALL)
+        optimum, primitive_optimum = world.optimum(), world.optimum_primitive()
+        steps = primitive = 0
+        terminal = False
+        while not terminal and steps < 10:
+            terminal = world.step(world.policy_names.index(world.next_macro())).terminal
+            steps += 1
+            primitive += world.last_primitive_steps
+        assert terminal
+        assert (steps, primitive) == (optimum, primitive_optimum)
+
+
 def test_a_macro_that_cannot_act_does_nothing() -> None:
     """No pick-up without the passenger here, no drop-off without them aboard: zero steps."""
     world = _seeded()
