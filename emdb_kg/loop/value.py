@@ -279,6 +279,7 @@ class GoalValues:
         self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
         self._handoff_edges: tuple[tuple[int, int], list[list[tuple[int, float]]]] | None = None
         self._scales: tuple[tuple[int, int], list[float]] | None = None
+        self._open: tuple[tuple[int, int], np.ndarray] | None = None
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
@@ -413,9 +414,7 @@ class GoalValues:
         ``classes``: the classes' activations in the current state (those of the
         top-down goals' P-Nodes at least)."""
         layout = self.layout(agent)
-        open_ = np.ones(len(layout.view.goals), dtype=bool)
-        if self.config.links:
-            open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
+        open_ = self._unretired(layout).copy()
         if self.config.satisfied and open_.size:
             rule = agent.effect_rule
             if layout.effect_goal.size:
@@ -426,6 +425,18 @@ class GoalValues:
                 risen = classes[layout.topdown_class] >= 1.0 - delta
                 open_[layout.topdown_goal[risen]] = False
         return open_
+
+    def _unretired(self, layout: _Layout) -> np.ndarray:
+        """(G,) bool: the goals not retired (a mission never is; all without ``links``),
+        kept while the version stands (retirements change only at the end of a trial,
+        which moves it)."""
+        key = (id(layout), self.version)
+        if self._open is None or self._open[0] != key:
+            open_ = np.ones(len(layout.view.goals), dtype=bool)
+            if self.config.links:
+                open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
+            self._open = (key, open_)
+        return self._open[1]
 
     def needed_classes(self, agent: Agent) -> np.ndarray:
         """The classes the gates read (the top-down goals' P-Nodes' classes)."""
@@ -565,7 +576,7 @@ class GoalValues:
             self._retire(agent, layout)
         if cfg.fade:
             self._measure_progress(agent)
-            self.version += 1
+        self.version += 1  # what is kept by version (factors, gates, floor scales) is stale
         self._first, self._last, self._mission_last, self._step = {}, {}, {}, 0
         self._pending = []
 
