@@ -1,11 +1,12 @@
-"""Put one method's runs from a later benchmark into an earlier benchmark's folder.
+"""Put one method's runs from another benchmark into a benchmark's folder.
 
 When a change moves one method's numbers and no other's (the others' recorded series
 pass byte for byte, so running them again writes the same episodes), rerunning every
-method of every world costs hours for rows that cannot change. This copies ``--method``'s
-episodes, run folders and table entry from ``SOURCE`` into ``DEST`` (the same world,
-budget and seeds, checked), writes ``DEST``'s ``table.md`` from the merged table, redraws
-its curves, and says in the table which invocation each row came from.
+method of every world costs hours for rows that cannot change; and the other way round, a
+method whose runs still stand can join a table the others were run again for. This copies
+``--method``'s episodes, run folders and table entry from ``SOURCE`` into ``DEST`` (the
+same world, budget and seeds, checked), writes ``DEST``'s ``table.md`` from the merged
+table, redraws its curves, and says in the table which invocation each row came from.
 
 Run: ``python bench/merge_benchmark.py SOURCE DEST --method lifelong``.
 """
@@ -47,7 +48,9 @@ def merge(source: Path, dest: Path, method: str, note: str) -> None:
     (dest / "table.json").write_text(json.dumps(old, indent=2) + "\n", encoding="utf-8")
     merged = "".join(f"- {m}: {n}\n" for m, n in old["merged"].items())
     (dest / "table.md").write_text(
-        _markdown(old) + "\nRows from a later invocation than the table's:\n\n" + merged,
+        _markdown(old)
+        + "\nRows from another invocation than the rest of the table (each note says which):\n\n"
+        + merged,
         encoding="utf-8",
     )
     redraw_curves(dest)
