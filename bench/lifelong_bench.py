@@ -53,19 +53,18 @@ class _TimedWorld:
             raise AttributeError(name)
         return getattr(self.world, name)
 
-    def reset(self, *args: Any, **kwargs: Any) -> Any:
+    def _clocked(self, call: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         start = time.process_time()
         try:
-            return self.world.reset(*args, **kwargs)
+            return call(*args, **kwargs)
         finally:
             self.seconds += time.process_time() - start
 
+    def reset(self, *args: Any, **kwargs: Any) -> Any:
+        return self._clocked(self.world.reset, *args, **kwargs)
+
     def step(self, *args: Any, **kwargs: Any) -> Any:
-        start = time.process_time()
-        try:
-            return self.world.step(*args, **kwargs)
-        finally:
-            self.seconds += time.process_time() - start
+        return self._clocked(self.world.step, *args, **kwargs)
 
 
 def _timed(method: str, world_name: str, trials: int) -> tuple[float, float, int]:

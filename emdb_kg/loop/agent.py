@@ -405,7 +405,7 @@ class Agent:
         view = self.view
         acts = np.zeros(len(view.goals))
         graph = np.zeros(len(view.goals))
-        measured = self.config.attenuation
+        handover_attenuation = self.config.attenuation
         own: np.ndarray | None = None
         for _ in range(len(view.goals) if handoffs else 1):
             before = acts.copy()
@@ -428,7 +428,7 @@ class Agent:
                     graph[g] = value
                 elif handoffs is not None and own[g]:
                     for other, share in handoffs[g]:
-                        value = max(value, measured * share * acts[other])
+                        value = max(value, handover_attenuation * share * acts[other])
                 if g in floors:
                     value = max(value, floors[g])
                 acts[g] = value

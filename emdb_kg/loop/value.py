@@ -274,12 +274,12 @@ class GoalValues:
         self.links = _Evidence()
         self.goals = _Evidence()
         self.version = 0
-        """Changes whenever a factor, a retirement or a floor scale changed."""
+        """Changes whenever a factor, a retirement, a measured link or a floor scale may have
+        changed (at the end of every trial, and with every new view)."""
         self._layout: _Layout | None = None
         self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
         self._handoff_edges: tuple[tuple[int, int], list[list[tuple[int, float]]]] | None = None
         self._scales: tuple[tuple[int, int], list[float]] | None = None
-        self._open: tuple[tuple[int, int], np.ndarray] | None = None
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
@@ -320,6 +320,8 @@ class GoalValues:
         effect = [(g, d) for g, d in view.effect_goals]
         missions = np.array([d is not None for d in view.goal_drive], dtype=bool)
         mission = missions[view.cnode_goal] if view.cnodes else np.zeros(0, dtype=bool)
+        cnode_goal = view.cnode_goal if view.cnodes else np.zeros(0, np.int64)
+        cnode_class = view.pnode_class[view.cnode_pnode] if view.cnodes else np.zeros(0, np.int64)
         old = self._layout
         layout = _Layout(
             view=view,
@@ -331,19 +333,13 @@ class GoalValues:
             drive_goals=[(g, d) for g, d in enumerate(view.goal_drive) if d is not None],
             topdown_goal=np.flatnonzero(topdown),
             topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
-            cnode_class=(
-                view.pnode_class[view.cnode_pnode] if view.cnodes else np.zeros(0, np.int64)
-            ),
+            cnode_class=cnode_class,
             mission_cnode=mission,
             effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
             effect_dim=np.array([d for _, d in effect], dtype=np.int64),
             is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
-            mission_cnode_goal=view.cnode_goal[mission] if view.cnodes else np.zeros(0, np.int64),
-            mission_cnode_class=(
-                view.pnode_class[view.cnode_pnode[mission]]
-                if view.cnodes
-                else np.zeros(0, np.int64)
-            ),
+            mission_cnode_goal=cnode_goal[mission],
+            mission_cnode_class=cnode_class[mission],
         )
         if old is not None:  # this trial's reaches move to the new positions
             moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
@@ -414,7 +410,9 @@ class GoalValues:
         ``classes``: the classes' activations in the current state (those of the
         top-down goals' P-Nodes at least)."""
         layout = self.layout(agent)
-        open_ = self._unretired(layout).copy()
+        open_ = np.ones(len(layout.view.goals), dtype=bool)
+        if self.config.links:
+            open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
         if self.config.satisfied and open_.size:
             rule = agent.effect_rule
             if layout.effect_goal.size:
@@ -425,18 +423,6 @@ class GoalValues:
                 risen = classes[layout.topdown_class] >= 1.0 - delta
                 open_[layout.topdown_goal[risen]] = False
         return open_
-
-    def _unretired(self, layout: _Layout) -> np.ndarray:
-        """(G,) bool: the goals not retired (a mission never is; all without ``links``),
-        kept while the version stands (retirements change only at the end of a trial,
-        which moves it)."""
-        key = (id(layout), self.version)
-        if self._open is None or self._open[0] != key:
-            open_ = np.ones(len(layout.view.goals), dtype=bool)
-            if self.config.links:
-                open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
-            self._open = (key, open_)
-        return self._open[1]
 
     def needed_classes(self, agent: Agent) -> np.ndarray:
         """The classes the gates read (the top-down goals' P-Nodes' classes)."""
@@ -576,7 +562,7 @@ class GoalValues:
             self._retire(agent, layout)
         if cfg.fade:
             self._measure_progress(agent)
-        self.version += 1  # what is kept by version (factors, gates, floor scales) is stale
+        self.version += 1  # what is kept by version (factors, hand-overs, floor scales) is stale
         self._first, self._last, self._mission_last, self._step = {}, {}, {}, 0
         self._pending = []
 
