@@ -175,21 +175,32 @@ METHODS: dict[str, MethodConfig] = {
     "combined": MethodConfig(name="combined"),
     "lifelong": MethodConfig(
         name="lifelong",
-        value=ValueConfig(links=True, satisfied=True, fade=True, exploit=True),
+        internal_effectance=TopDownConfig(max_chain_depth=None),
+        value=ValueConfig(links=True, satisfied=True, fade=True, exploit=True, returns=True),
     ),
 }
 """The paper's three methods, and ``lifelong``: ``combined`` with every mechanism of
-:mod:`emdb_kg.loop.value`, one setting for every world."""
+:mod:`emdb_kg.loop.value` and top-down chains of any depth (``chains``: the returns choose
+among the deeper goals' C-Nodes), one setting for every world."""
 
 PAPER_METHODS = ("baseline", "top-down", "combined")
 """The paper's methods, whose recorded series never move."""
 
-LIFELONG_MECHANISMS = ("links", "satisfied", "fade", "exploit")
-"""The mechanisms ``lifelong`` adds to ``combined``, each a switch of ValueConfig."""
+VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
+"""The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
+
+LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains")
+"""Every mechanism ``lifelong`` adds to ``combined``: the value switches, and ``chains``,
+top-down discovery's chains of any depth (``combined`` keeps the paper's depth 1)."""
 
 ABLATIONS: dict[str, MethodConfig] = {
-    f"only-{m}": MethodConfig(name=f"only-{m}", value=ValueConfig(**{m: True}))
-    for m in LIFELONG_MECHANISMS
+    **{
+        f"only-{m}": MethodConfig(name=f"only-{m}", value=ValueConfig(**{m: True}))
+        for m in VALUE_MECHANISMS
+    },
+    "only-chains": MethodConfig(
+        name="only-chains", internal_effectance=TopDownConfig(max_chain_depth=None)
+    ),
 }
 """``combined`` with one of ``lifelong``'s mechanisms alone, to measure each apart."""
 

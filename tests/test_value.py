@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rdflib import URIRef
 
-from emdb_kg.config import ABLATIONS, METHODS, PAPER_METHODS, preset
+from emdb_kg.config import ABLATIONS, METHODS, PAPER_METHODS, VALUE_MECHANISMS, MethodConfig, preset
 from emdb_kg.loop.agent import Agent
 from emdb_kg.loop.effectance import ExternalEffectance
 from emdb_kg.loop.learning import Step
@@ -360,24 +360,32 @@ def test_exploiting_a_covering_mission_cnode_silences_the_rest() -> None:
     assert exploited > 0 and explored > 0
 
 
+def _as_combined(config: MethodConfig) -> MethodConfig:
+    """``config`` with every mechanism of ``lifelong`` off, named ``combined``."""
+    return config.replace(
+        name="combined",
+        value=ValueConfig(),
+        internal_effectance=preset("combined").internal_effectance,
+    )
+
+
 def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> None:
-    """The paper's methods run as they did; lifelong is combined with every mechanism on,
-    and each ablation is combined with exactly one."""
+    """The paper's methods run as they did; lifelong is combined with every mechanism on
+    (the value switches, and chains of any depth), and each ablation is combined with
+    exactly one."""
     for name in PAPER_METHODS:
         assert not preset(name).value.any
         assert fruit_shop_agent(preset(name), trials=100).values is None
-    lifelong = METHODS["lifelong"]
-    assert lifelong.replace(name="combined", value=ValueConfig()) == preset("combined")
-    assert lifelong.value.links and lifelong.value.satisfied
-    assert lifelong.value.fade and lifelong.value.exploit
+    lifelong, combined = METHODS["lifelong"], preset("combined")
+    assert _as_combined(lifelong) == combined
+    assert all(getattr(lifelong.value, m) for m in VALUE_MECHANISMS)
+    assert lifelong.internal_effectance.max_chain_depth is None
+    assert combined.internal_effectance.max_chain_depth == 1
     for name, config in ABLATIONS.items():
-        switches = [
-            config.value.links,
-            config.value.satisfied,
-            config.value.fade,
-            config.value.exploit,
-        ]
+        switches = [getattr(config.value, m) for m in VALUE_MECHANISMS]
+        switches.append(config.internal_effectance.max_chain_depth is None)
         assert sum(switches) == 1, name
+        assert _as_combined(config) == combined, name
 
 
 def test_a_lifelong_run_writes_values_that_validate_and_resumes_identically(tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -506,12 +506,14 @@ class Agent:
                 self._cnodes = self._cnode_activations(classes, learned)
             cnodes = self._cnode_activations(classes, valued)
             chosen = self.values.exploiting(self, valued, classes)
+            if chosen is None and self.values.config.returns:  # else a clearly best return
+                chosen = self.values.best_by_return(self, cnodes, classes)
         self.exploited = chosen is not None
         domain = np.zeros(len(self.domain))
         if cnodes.size:
             if chosen is None:
                 np.maximum.at(domain, self.view.cnode_policy, cnodes)
-            else:  # a mission's C-Node covers the state: the mission's C-Nodes choose
+            else:  # a mission's C-Node covers the state, or one's return is clearly best
                 np.maximum.at(domain, self.view.cnode_policy[chosen], cnodes[chosen])
         acts = {name: float(domain[i]) for i, name in enumerate(self.domain)}
         for name, policy in self.internal.items():

@@ -79,6 +79,28 @@ The agent still explores there with the probability 1 - c, c the confidence of t
 covering C-Node's P-Node: a schedule measured, not set, that falls as the P-Node
 proves itself.
 
+**Returns** (``returns``). The goal values say which goals serve the mission, not which
+of the C-Nodes that cover a state serves it soonest: a C-Node of a goal deep in a chain
+may undo the progress of the step before (put a fruit back down that it just picked up)
+and still see the mission rewarded later in the trial. So every C-Node's *return* is
+measured on what the robot lives, as the reference's later utility models and h-DQN learn
+a goal's worth from the extrinsic reward: each step, the most active C-Node of the
+executed policy has run; the next mission reward of the trial, ``k`` steps later, gives
+every run since the last one the return ``return_discount ** k``, and a run no reward
+followed returns 0; runs, returns and their squares are discounted by ``decay`` a trial.
+Where two or more C-Nodes with a measured return cover the state (active, their P-Node
+above ``cover_threshold``) and one is :func:`clearly_best` (its mean return ahead of
+every other policy's by ``return_margin`` standard errors of both), the agent runs its
+policy, but for the share 1 - c of exploration, c its P-Node's confidence. Where the
+returns say nothing clear (in a long task whose returns are all small and alike, say),
+the choice stays the softmax over activations. The returns are written on the C-Nodes
+(``emdb:value``, its runs as ``emdb:valueEvidence``).
+
+The ``lifelong`` preset also lets top-down discovery build chains of any depth
+(``chains``, ``TopDownConfig.max_chain_depth``; the paper's ``combined`` keeps depth 1):
+a goal two levels down is what gives a step like asking for a fruit, which no goal of
+depth 1 rewards, a C-Node; the returns then choose among the deeper goals' C-Nodes.
+
 **Transfer.** A memory carried into a new task keeps its nodes, but its values are
 estimated again from the new task's trials: the evidence starts empty and the carried
 links start at a prior of 0, so a carried mission whose meaning changed pulls through
@@ -101,7 +123,7 @@ if TYPE_CHECKING:
     from emdb_kg.loop.agent import Agent
     from emdb_kg.loop.learning import Step
 
-__all__ = ["GoalValues", "ValueConfig", "link_value"]
+__all__ = ["GoalValues", "ValueConfig", "clearly_best", "link_value"]
 
 
 @dataclass(frozen=True)
@@ -135,6 +157,14 @@ class ValueConfig:
     """A change of this much over the window keeps the full floor."""
     cover_threshold: float = 0.5
     """A mission C-Node covers the state when its P-Node's activation is above this."""
+    returns: bool = False
+    """Measure every C-Node's return to the missions; where a covering C-Node's return is
+    clearly the best, choose its policy (but for a measured share of exploration)."""
+    return_discount: float = 0.7
+    """A mission reward ``k`` iterations after a C-Node's policy ran returns this ** k."""
+    return_margin: float = 2.0
+    """Clearly the best: ahead of every other policy's covering C-Node by this many
+    standard errors of both returns."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.decay <= 1.0:
@@ -143,11 +173,13 @@ class ValueConfig:
             raise ConfigError("retire_below must not exceed restore_above")
         if self.progress_window < 1 or self.progress_scale <= 0.0:
             raise ConfigError("progress_window must be >= 1 and progress_scale > 0")
+        if not 0.0 < self.return_discount <= 1.0 or self.return_margin < 0.0:
+            raise ConfigError("return_discount must lie in (0, 1] and return_margin be >= 0")
 
     @property
     def any(self) -> bool:
         """Whether any mechanism is on."""
-        return self.links or self.satisfied or self.fade or self.exploit
+        return self.links or self.satisfied or self.fade or self.exploit or self.returns
 
 
 def link_value(
@@ -169,6 +201,22 @@ def link_value(
     p = (k + 1.0) / (n + 2.0)
     estimate = np.minimum(1.0, p1 / p)
     return np.asarray((n1 * estimate + prior_trials * np.asarray(prior)) / (n1 + prior_trials))
+
+
+def clearly_best(
+    mean: np.ndarray, error: np.ndarray, policies: np.ndarray, margin: float
+) -> int | None:
+    """The position of the return that is clearly the best, if one is: the highest mean,
+    whose lower bound (``margin`` standard errors under it) is above the upper bound of
+    every return of another policy; None if there is none, or no other policy."""
+    if not mean.size:
+        return None
+    best = int(np.argmax(mean))
+    rivals = policies != policies[best]
+    if not rivals.any():
+        return None
+    low = mean[best] - margin * error[best]
+    return best if bool(np.all(low > (mean + margin * error)[rivals])) else None
 
 
 class _Evidence:
@@ -261,11 +309,13 @@ def _link_key(child: URIRef, parent: URIRef) -> str:
 
 
 class GoalValues:
-    """The lifelong method's values, retirements, fading and exploitation (module docstring).
+    """The lifelong method's values, retirements, fading, exploitation and returns (module
+    docstring).
 
     The agent calls :meth:`gates` and :meth:`link_factors` in its goal walk,
-    :meth:`floor_scale` on the effect floors, :meth:`exploiting` when it chooses, and
-    :meth:`observe` after each step and :meth:`end_trial` after each trial.
+    :meth:`floor_scale` on the effect floors, :meth:`exploiting` and
+    :meth:`best_by_return` when it chooses, :meth:`observe` after each step and
+    :meth:`end_trial` after each trial.
     """
 
     def __init__(self, config: ValueConfig, missions: list[str]) -> None:
@@ -298,6 +348,11 @@ class GoalValues:
         """The last step's reaches of effect goals, with the goals whose C-Nodes covered
         the state they left."""
         self.retirements: list[dict[str, Any]] = []
+        self._returns: dict[str, list[float]] = {}
+        """Per C-Node: its (discounted) runs, and the sums of their returns and squares."""
+        self._running: list[tuple[str, int]] = []
+        """This trial's C-Node runs no mission reward followed yet: (C-Node, step)."""
+        self._return_step = 0
 
     # ------------------------------------------------------------ layout
 
@@ -472,11 +527,88 @@ class GoalValues:
             return None  # explore: the measured share of the time
         return mission
 
+    def best_by_return(
+        self, agent: Agent, cnodes: np.ndarray, classes: np.ndarray
+    ) -> np.ndarray | None:
+        """(C,) bool: the one C-Node to choose from, when among the C-Nodes that cover the
+        state (active, their P-Node above ``cover_threshold``) one's measured return is
+        :func:`clearly_best` and the agent does not explore this time (the share 1 - c,
+        c its P-Node's confidence); else None. ``cnodes`` and ``classes``: the
+        iteration's activations."""
+        view = agent.view
+        layout = self.layout(agent)
+        thr = agent.config.activation_threshold
+        covering = (cnodes > thr) & (classes[layout.cnode_class] > self.config.cover_threshold)
+        known = [
+            (c, got)
+            for c in np.flatnonzero(covering).tolist()
+            if (got := self._returns.get(str(view.cnodes[c]))) is not None and got[0] >= 1.0
+        ]
+        if len(known) < 2:
+            return None
+        runs = np.array([got[0] for _, got in known])
+        mean = np.array([got[1] for _, got in known]) / runs
+        square = np.array([got[2] for _, got in known]) / runs
+        error = np.sqrt(np.maximum(0.0, square - mean * mean) / runs)
+        policies = np.array([int(view.cnode_policy[c]) for c, _ in known])
+        best = clearly_best(mean, error, policies, self.config.return_margin)
+        if best is None:
+            return None
+        c = known[best][0]
+        if agent.rng.random() < 1.0 - float(agent.bank.confidence()[layout.cnode_class[c]]):
+            return None  # explore: the measured share of the time
+        chosen = np.zeros(len(view.cnodes), dtype=bool)
+        chosen[c] = True
+        return chosen
+
+    def cnode_return(self, cnode: URIRef) -> tuple[float, float] | None:
+        """A C-Node's (discounted) runs and mean return, if it has run."""
+        got = self._returns.get(str(cnode))
+        if got is None or got[0] <= 0.0:
+            return None
+        return got[0], got[1] / got[0]
+
+    def _observe_returns(self, agent: Agent, step: Step) -> None:
+        """The step's run: the most active C-Node of the executed policy (above the
+        threshold, among those the step chose from) ran; a mission reward closes every open
+        run of the trial with the discount to the power of the steps since it."""
+        view = agent.view
+        self._return_step += 1
+        policy = agent._domain_index.get(step.executed)
+        if policy is not None and step.cnodes_before.size:
+            # the C-Nodes the step made itself are not among those it chose from
+            mine = np.flatnonzero(view.cnode_policy[: step.cnodes_before.size] == policy)
+            if mine.size:
+                c = int(mine[np.argmax(step.cnodes_before[mine])])
+                if step.cnodes_before[c] > agent.config.activation_threshold:
+                    self._running.append((str(view.cnodes[c]), self._return_step))
+        if any(step.drive_rewards.values()):
+            gamma = self.config.return_discount
+            for key, start in self._running:
+                got = self._returns.setdefault(key, [0.0, 0.0, 0.0])
+                value = gamma ** (self._return_step - start)
+                got[0] += 1.0
+                got[1] += value
+                got[2] += value * value
+            self._running = []
+
+    def _end_returns(self) -> None:
+        """The runs no mission reward followed return 0; the evidence so far counts
+        ``decay`` as much."""
+        for key, _ in self._running:
+            self._returns.setdefault(key, [0.0, 0.0, 0.0])[0] += 1.0
+        self._running = []
+        self._return_step = 0
+        decay = self.config.decay
+        self._returns = {k: [x * decay for x in got] for k, got in self._returns.items()}
+
     # ------------------------------------------------------------ evidence
 
     def observe(self, agent: Agent, step: Step) -> None:
         """Record which goals (and missions) the step rewarded, for this trial's evidence,
         and where the reached effect goals handed the state over to."""
+        if self.config.returns:
+            self._observe_returns(agent, step)
         if not self.config.links:
             return
         layout = self.layout(agent)
@@ -562,6 +694,8 @@ class GoalValues:
             self._retire(agent, layout)
         if cfg.fade:
             self._measure_progress(agent)
+        if cfg.returns:
+            self._end_returns()
         self.version += 1  # what is kept by version (factors, hand-overs, floor scales) is stale
         self._first, self._last, self._mission_last, self._step = {}, {}, {}, 0
         self._pending = []
@@ -644,13 +778,18 @@ class GoalValues:
     # ------------------------------------------------------------ what the graph keeps
 
     def write(self, agent: Agent) -> None:
-        """Write every link's and goal's value and evidence, and every measured link (an
-        ``emdb:HandOver``), into the memory."""
+        """Write every link's and goal's value and evidence, every measured link (an
+        ``emdb:HandOver``) and every C-Node's mean return, with its runs, into the memory."""
+        view = agent.view
+        ltm = agent.ltm
+        if self.config.returns:
+            for cnode in view.cnodes:
+                measured = self.cnode_return(cnode)
+                if measured is not None:
+                    ltm.set_value(cnode, value=measured[1], evidence=measured[0])
         if not self.config.links:
             return
         layout = self.layout(agent)
-        view = layout.view
-        ltm = agent.ltm
         for i, row in enumerate(layout.link_rows.tolist()):
             link = ltm.link_iri(
                 view.goals[int(layout.link_child[i])], view.goals[int(layout.link_parent[i])]
@@ -693,6 +832,7 @@ class GoalValues:
             "reaches": dict(self._reaches),
             "handoffs": {k: dict(v) for k, v in self._handoffs.items()},
             "retirements": list(self.retirements),
+            "returns": {k: list(v) for k, v in self._returns.items()},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -707,6 +847,7 @@ class GoalValues:
             for k, v in state.get("handoffs", {}).items()
         }
         self.retirements = list(state["retirements"])
+        self._returns = {str(k): [float(x) for x in v] for k, v in state.get("returns", {}).items()}
         self._layout = None
 
 
