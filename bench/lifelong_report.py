@@ -144,7 +144,7 @@ def main() -> None:
     parser.add_argument("--results", default="results/lifelong")
     args = parser.parse_args()
     root = Path(args.results)
-    for name in ("fruit", "fruit-ablation"):
+    for name in ("fruit", "fruit-ablation", "fruit-3000", "fresh-fruit"):
         folder = root / name
         if not folder.is_dir():
             continue

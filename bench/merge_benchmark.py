@@ -7,6 +7,8 @@ method whose runs still stand can join a table the others were run again for. Th
 ``--method``'s episodes, run folders and table entry from ``SOURCE`` into ``DEST`` (the
 same world, budget and seeds, checked), writes ``DEST``'s ``table.md`` from the merged
 table, redraws its curves, and says in the table which invocation each row came from.
+A ``DEST`` that keeps only its table (a folder of ``docs/results``, whose runs were not
+committed) gets the table entry alone, and its note says the curves are the earlier ones.
 
 Run: ``python bench/merge_benchmark.py SOURCE DEST --method lifelong``.
 """
@@ -34,7 +36,10 @@ def merge(source: Path, dest: Path, method: str, note: str) -> None:
         raise SystemExit(f"{source} and {dest} differ in {', '.join(differ)}")
     if method not in new["methods"]:
         raise SystemExit(f"{source} has no runs of {method}")
-    for seed in new["seeds"]:
+    kept = (dest / "episodes").is_dir()  # else a committed table alone (docs/results/...)
+    if not kept:
+        note += "; DEST keeps no episodes, so its curves.png still draws the earlier runs"
+    for seed in new["seeds"] if kept else ():
         name = f"{method}-seed{seed}.csv"
         shutil.copyfile(source / "episodes" / name, dest / "episodes" / name)
         runs = dest / "emdb" / method / f"seed-{seed}"
@@ -53,7 +58,8 @@ def merge(source: Path, dest: Path, method: str, note: str) -> None:
         + merged,
         encoding="utf-8",
     )
-    redraw_curves(dest)
+    if kept:
+        redraw_curves(dest)
 
 
 def main() -> None:
