@@ -157,6 +157,25 @@ class MethodConfig:
         return dataclasses.replace(self, **changes)
 
 
+VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
+"""The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
+
+LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains")
+"""Every mechanism ``lifelong`` adds to ``combined``: the value switches, and ``chains``,
+top-down discovery's chains of any depth (``combined`` keeps the paper's depth 1)."""
+
+
+def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
+    """``combined`` with ``mechanisms`` of ``lifelong``'s on (value switches, ``chains``)."""
+    switches = {m: True for m in mechanisms if m in VALUE_MECHANISMS}
+    depth = None if "chains" in mechanisms else TopDownConfig().max_chain_depth
+    return MethodConfig(
+        name=name,
+        value=ValueConfig(**switches),
+        internal_effectance=TopDownConfig(max_chain_depth=depth),
+    )
+
+
 METHODS: dict[str, MethodConfig] = {
     "baseline": MethodConfig(
         name="baseline",
@@ -173,11 +192,7 @@ METHODS: dict[str, MethodConfig] = {
         prospection=ProspectionConfig(weight=None),
     ),
     "combined": MethodConfig(name="combined"),
-    "lifelong": MethodConfig(
-        name="lifelong",
-        internal_effectance=TopDownConfig(max_chain_depth=None),
-        value=ValueConfig(links=True, satisfied=True, fade=True, exploit=True, returns=True),
-    ),
+    "lifelong": _with_mechanisms("lifelong", LIFELONG_MECHANISMS),
 }
 """The paper's three methods, and ``lifelong``: ``combined`` with every mechanism of
 :mod:`emdb_kg.loop.value` and top-down chains of any depth (``chains``: the returns choose
@@ -186,21 +201,8 @@ among the deeper goals' C-Nodes), one setting for every world."""
 PAPER_METHODS = ("baseline", "top-down", "combined")
 """The paper's methods, whose recorded series never move."""
 
-VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
-"""The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
-
-LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains")
-"""Every mechanism ``lifelong`` adds to ``combined``: the value switches, and ``chains``,
-top-down discovery's chains of any depth (``combined`` keeps the paper's depth 1)."""
-
 ABLATIONS: dict[str, MethodConfig] = {
-    **{
-        f"only-{m}": MethodConfig(name=f"only-{m}", value=ValueConfig(**{m: True}))
-        for m in VALUE_MECHANISMS
-    },
-    "only-chains": MethodConfig(
-        name="only-chains", internal_effectance=TopDownConfig(max_chain_depth=None)
-    ),
+    f"only-{m}": _with_mechanisms(f"only-{m}", (m,)) for m in LIFELONG_MECHANISMS
 }
 """``combined`` with one of ``lifelong``'s mechanisms alone, to measure each apart."""
 

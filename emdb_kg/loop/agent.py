@@ -123,7 +123,8 @@ class Agent:
             ltm if ltm is not None else LongTermMemory(run_id=run_id or f"{config.name}-{seed}")
         )
         self.domain: list[str] = list(world.policy_names)
-        self._domain_index = {name: i for i, name in enumerate(self.domain)}
+        self.domain_index = {name: i for i, name in enumerate(self.domain)}
+        """Each world policy's position in ``domain``."""
         self.missions: list[Mission] = [
             m for m in world.missions if m.terminal or not config.terminal_mission_only
         ]
@@ -506,7 +507,7 @@ class Agent:
                 self._cnodes = self._cnode_activations(classes, learned)
             cnodes = self._cnode_activations(classes, valued)
             chosen = self.values.exploiting(self, valued, classes)
-            if chosen is None and self.values.config.returns:  # else a clearly best return
+            if chosen is None:  # else a clearly best return, if any
                 chosen = self.values.best_by_return(self, cnodes, classes)
         self.exploited = chosen is not None
         domain = np.zeros(len(self.domain))
@@ -577,7 +578,7 @@ class Agent:
         if internal is not None:
             step.executed = internal.run(self) or policy
         terminal = False
-        index = self._domain_index.get(step.executed)
+        index = self.domain_index.get(step.executed)
         if index is not None:
             outcome = step_world(self.world, index, trial=self.trial, iteration=self.iteration)
             self._perceive(outcome.perception)

@@ -219,6 +219,13 @@ def clearly_best(
     return best if bool(np.all(low > (mean + margin * error)[rivals])) else None
 
 
+def _explores(agent: Agent, confidence: float) -> bool:
+    """Whether the agent explores instead of taking a known choice this time: with the
+    probability 1 - ``confidence``, the schedule exploitation and the returns share (one
+    draw of the agent's generator)."""
+    return bool(agent.rng.random() < 1.0 - confidence)
+
+
 class _Evidence:
     """Discounted counts (n1, k1, n, k) and a prior per keyed item, in growing arrays."""
 
@@ -522,9 +529,8 @@ class GoalValues:
         if not covering.any():
             return None
         confidence = agent.bank.confidence()[layout.cnode_class]
-        best = float(np.max(np.where(covering, confidence, 0.0)))
-        if agent.rng.random() < 1.0 - best:
-            return None  # explore: the measured share of the time
+        if _explores(agent, float(np.max(np.where(covering, confidence, 0.0)))):
+            return None
         return mission
 
     def best_by_return(
@@ -535,6 +541,8 @@ class GoalValues:
         :func:`clearly_best` and the agent does not explore this time (the share 1 - c,
         c its P-Node's confidence); else None. ``cnodes`` and ``classes``: the
         iteration's activations."""
+        if not self.config.returns:
+            return None
         view = agent.view
         layout = self.layout(agent)
         thr = agent.config.activation_threshold
@@ -555,8 +563,8 @@ class GoalValues:
         if best is None:
             return None
         c = known[best][0]
-        if agent.rng.random() < 1.0 - float(agent.bank.confidence()[layout.cnode_class[c]]):
-            return None  # explore: the measured share of the time
+        if _explores(agent, float(agent.bank.confidence()[layout.cnode_class[c]])):
+            return None
         chosen = np.zeros(len(view.cnodes), dtype=bool)
         chosen[c] = True
         return chosen
@@ -574,7 +582,7 @@ class GoalValues:
         run of the trial with the discount to the power of the steps since it."""
         view = agent.view
         self._return_step += 1
-        policy = agent._domain_index.get(step.executed)
+        policy = agent.domain_index.get(step.executed)
         if policy is not None and step.cnodes_before.size:
             # the C-Nodes the step made itself are not among those it chose from
             mine = np.flatnonzero(view.cnode_policy[: step.cnodes_before.size] == policy)
