@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.util
 import json
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -320,3 +322,44 @@ def test_the_curves_are_drawn_again_from_the_episodes(
     assert (tmp_path / "curves.png").stat().st_size > 10_000
     assert main(["benchmark", "--redraw", "--out", str(tmp_path / "none")]) == 2
     assert "cannot redraw" in capsys.readouterr().err
+
+
+def _merge_module() -> Any:
+    """``bench/merge_benchmark.py``, imported from its path (bench is no package)."""
+    path = Path(__file__).parent.parent / "bench" / "merge_benchmark.py"
+    spec = importlib.util.spec_from_file_location("merge_benchmark", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_merge_into_a_folder_copies_the_runs_and_into_a_table_the_entry_alone(
+    tmp_path: Path, checkout_worlds: dict[str, str]
+) -> None:
+    """The merged method's episodes and table entry land in a whole benchmark folder, whose
+    curves are drawn again; a folder that keeps only its table (as docs/results does) gets
+    the entry, keeps its curves, and its note says the curves are the earlier runs'."""
+    merge = _merge_module().merge
+    dest_config = BenchmarkConfig(world=DOORKEY, runs=1, steps=200, methods=("combined",))
+    source_config = BenchmarkConfig(world=DOORKEY, runs=1, steps=200, methods=("top-down",))
+    run_benchmark(dest_config, tmp_path / "dest", show_progress=False)
+    source = run_benchmark(source_config, tmp_path / "source", show_progress=False)
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    for name in ("table.json", "table.md", "curves.png"):
+        shutil.copyfile(tmp_path / "dest" / name, docs / name)
+    curves = (docs / "curves.png").read_bytes()
+
+    merge(tmp_path / "source", tmp_path / "dest", "top-down", "from the test")
+    merged = json.loads((tmp_path / "dest" / "table.json").read_text())
+    assert merged["methods"]["top-down"] == source["methods"]["top-down"]
+    assert (tmp_path / "dest" / "episodes" / "top-down-seed0.csv").is_file()
+    assert "- top-down: from the test\n" in (tmp_path / "dest" / "table.md").read_text()
+
+    merge(tmp_path / "source", docs, "top-down", "from the test")
+    table = json.loads((docs / "table.json").read_text())
+    assert set(table["methods"]) == {"combined", "top-down"}
+    assert table["methods"]["top-down"] == source["methods"]["top-down"]
+    assert not (docs / "episodes").exists() and (docs / "curves.png").read_bytes() == curves
+    assert "still draws the earlier runs" in (docs / "table.md").read_text()
