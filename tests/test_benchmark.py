@@ -324,14 +324,65 @@ def test_the_curves_are_drawn_again_from_the_episodes(
     assert "cannot redraw" in capsys.readouterr().err
 
 
-def _merge_module() -> Any:
-    """``bench/merge_benchmark.py``, imported from its path (bench is no package)."""
-    path = Path(__file__).parent.parent / "bench" / "merge_benchmark.py"
-    spec = importlib.util.spec_from_file_location("merge_benchmark", path)
+def _bench_module(name: str) -> Any:
+    """``bench/<name>.py``, imported from its path (bench is no package)."""
+    path = Path(__file__).parent.parent / "bench" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _merge_module() -> Any:
+    """``bench/merge_benchmark.py``."""
+    return _bench_module("merge_benchmark")
+
+
+def test_the_mission_report_lists_what_the_goal_tree_links_under_the_mission(
+    tmp_path: Path,
+) -> None:
+    """bench/mission_links.py on the recorded lifelong memory (tests/data/series): the
+    mission's direct sub-goals are exactly the mission's children in the goal tree, each
+    effect goal has the iteration it was learned at, and it is called linked exactly when
+    a chain of links leads from it to the mission; the report has one row per run."""
+    module = _bench_module("mission_links")
+    recorded = Path(__file__).parent / "data" / "series" / "lifelong-0"
+    memory = LongTermMemory.load(recorded / "ltm.nt")
+    under, effects = module._run(memory)
+    tree = list(memory.query("goal_tree").values())
+    missions = {
+        str(g["label"])
+        for g in memory.query("goals").values()
+        if str(g["origin"]).endswith("Mission")
+    }
+    assert under == sorted(str(t["childLabel"]) for t in tree if str(t["parentLabel"]) in missions)
+    assert under, "the recorded run links goals under its mission"
+    learned = {
+        str(row["node"]): int(row["iteration"]) for row in memory.query("learned_classes").values()
+    }
+    parents: dict[str, set[str]] = {}
+    for t in tree:
+        parents.setdefault(str(t["childLabel"]), set()).add(str(t["parentLabel"]))
+
+    def up(label: str) -> set[str]:
+        found: set[str] = set()
+        frontier = {label}
+        while frontier:
+            frontier = {p for f in frontier for p in parents.get(f, set())} - found
+            found |= frontier
+        return found
+
+    assert {linked for _, _, linked in effects} == {True, False}
+    for name, at, linked in effects:
+        assert linked == bool(up(name) & missions)
+        assert at == "-" or int(at) in learned.values()
+    folder = tmp_path / "emdb" / "lifelong" / "seed-0"
+    folder.mkdir(parents=True)
+    memory.save(folder / "ltm.ttl")
+    shutil.copy(recorded / "trials.csv", folder / "trials.csv")
+    rows = [r for r in module.report(tmp_path, "lifelong").splitlines() if r.startswith("| 0 ")]
+    assert len(rows) == 1 and ", ".join(under) in rows[0]
 
 
 def test_a_merge_into_a_folder_copies_the_runs_and_into_a_table_the_entry_alone(
