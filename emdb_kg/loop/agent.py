@@ -172,6 +172,8 @@ class Agent:
         self._valued_view: MemoryView | None = None  # the last valued walk, likewise
         self._valued_key: tuple[object, ...] | None = None
         self._valued_walked = np.zeros(0)
+        # the walk's links with their weights multiplied out, for a view and its factors
+        self._walk_weights: tuple[Any, ...] | None = None
         self.exploited = False
         """Whether the last choice was made from the mission's C-Nodes alone (lifelong)."""
 
@@ -402,44 +404,87 @@ class Agent:
         its drive and graph links bring it nothing (after the first sweep); they take the
         attenuation too, and since they need not follow the graph's order the walk is
         repeated until nothing changes (a maximum of products below 1: at most one sweep
-        per goal)."""
+        per goal).
+
+        The walk runs on Python floats with each link's weight (attenuation times factor)
+        multiplied out once per view and set of factors (:meth:`_walk_links`): the products
+        are formed in the same order as ``attenuation * factor * upstream``, so every
+        activation is the same double."""
         view = self.view
-        acts = np.zeros(len(view.goals))
-        graph = np.zeros(len(view.goals))
-        handover_attenuation = self.config.attenuation
-        own: np.ndarray | None = None
-        for _ in range(len(view.goals) if handoffs else 1):
+        n = len(view.goals)
+        links, measured, drive_goals = self._walk_links(factors, handoffs)
+        start = [0.0] * n
+        for g, drive in drive_goals:
+            if drive in self.drives:
+                start[g] = self.drives[drive].activation
+        if gates is None:
+            order = view.order
+        else:
+            open_ = gates.tolist()
+            order = [g for g in view.order if open_[g]]
+        acts = [0.0] * n
+        graph = [0.0] * n
+        own: list[bool] | None = None
+        for _ in range(n if handoffs else 1):
             before = acts.copy()
-            for g in view.order:
-                if gates is not None and not gates[g]:
-                    continue
-                value = 0.0
-                drive = view.goal_drive[g]
-                if drive is not None and drive in self.drives:
-                    value = self.drives[drive].activation
-                if factors is None:
-                    for parent, attenuation in view.goal_parents[g]:
-                        value = max(value, attenuation * acts[parent])
-                else:
-                    for (parent, attenuation), factor in zip(
-                        view.goal_parents[g], factors[g], strict=True
-                    ):
-                        value = max(value, attenuation * factor * acts[parent])
+            for g in order:
+                value = start[g]
+                for parent, weight in links[g]:
+                    carried = weight * acts[parent]
+                    if carried > value:  # max(value, carried), as the builtin decides it
+                        value = carried
                 if own is None:
                     graph[g] = value
-                elif handoffs is not None and own[g]:
-                    for other, share in handoffs[g]:
-                        value = max(value, handover_attenuation * share * acts[other])
-                if g in floors:
-                    value = max(value, floors[g])
+                elif measured is not None and own[g]:
+                    for other, weight in measured[g]:
+                        carried = weight * acts[other]
+                        if carried > value:
+                            value = carried
+                floor = floors.get(g)
+                if floor is not None and floor > value:
+                    value = floor
                 acts[g] = value
             if own is None:
-                own = graph <= 0.0
-                if handoffs is None or not any(handoffs[g] for g in np.flatnonzero(own)):
+                own = [v <= 0.0 for v in graph]
+                if measured is None or not any(measured[g] for g in range(n) if own[g]):
                     break  # no goal takes a measured link: the first sweep is the walk
-            elif np.array_equal(acts, before):
+            elif acts == before:
                 break
-        return acts
+        return np.array(acts, dtype=np.float64)
+
+    def _walk_links(
+        self,
+        factors: list[list[float]] | None,
+        handoffs: list[list[tuple[int, float]]] | None,
+    ) -> tuple[
+        list[list[tuple[int, float]]], list[list[tuple[int, float]]] | None, list[tuple[int, str]]
+    ]:
+        """Per goal, its upstream links as (goal, weight) and its measured links likewise,
+        the weight multiplied out (attenuation x factor, attenuation x share), and the
+        goals a drive feeds; kept while the view and the factors' and measured links'
+        lists are the same objects (the value module keeps them per version)."""
+        view = self.view
+        kept = self._walk_weights
+        if kept is not None and kept[0] is view and kept[1] is factors and kept[2] is handoffs:
+            return kept[3], kept[4], kept[5]
+        links: list[list[tuple[int, float]]]
+        if factors is None:
+            links = view.goal_parents
+        else:
+            links = [
+                [
+                    (parent, attenuation * factor)
+                    for (parent, attenuation), factor in zip(ups, factors[g], strict=True)
+                ]
+                for g, ups in enumerate(view.goal_parents)
+            ]
+        measured = None
+        if handoffs is not None:
+            attenuation = self.config.attenuation
+            measured = [[(h, attenuation * share) for h, share in edges] for edges in handoffs]
+        drive_goals = [(g, d) for g, d in enumerate(view.goal_drive) if d is not None]
+        self._walk_weights = (view, factors, handoffs, links, measured, drive_goals)
+        return links, measured, drive_goals
 
     def valued_goal_activations(self, classes: np.ndarray | None = None) -> np.ndarray:
         """The goal activations the lifelong method chooses by (the paper's without it).

@@ -309,6 +309,8 @@ class _Layout:
     """The goals of the missions' C-Nodes (one entry per such C-Node) ..."""
     mission_cnode_class: np.ndarray
     """... and their P-Nodes' classes, which the hand-overs read."""
+    goal_keys: list[str]
+    """Every goal's IRI as a string, the key of its evidence."""
 
 
 def _link_key(child: URIRef, parent: URIRef) -> str:
@@ -337,6 +339,11 @@ class GoalValues:
         self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
         self._handoff_edges: tuple[tuple[int, int], list[list[tuple[int, float]]]] | None = None
         self._scales: tuple[tuple[int, int], list[float]] | None = None
+        self._open: tuple[_Layout, int, np.ndarray] | None = None
+        """The goals not retired, for a layout and version (:meth:`_open_goals`)."""
+        self._cnode_index: tuple[MemoryView, int, list[str], list[np.ndarray]] | None = None
+        """For a view and a number of policies: every C-Node's IRI as a string (the key of
+        its return) and, per policy, the positions of its C-Nodes (:meth:`_cnodes_of`)."""
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
@@ -402,6 +409,7 @@ class GoalValues:
             is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
             mission_cnode_goal=cnode_goal[mission],
             mission_cnode_class=cnode_class[mission],
+            goal_keys=goal_keys,
         )
         if old is not None:  # this trial's reaches move to the new positions
             moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
@@ -472,9 +480,7 @@ class GoalValues:
         ``classes``: the classes' activations in the current state (those of the
         top-down goals' P-Nodes at least)."""
         layout = self.layout(agent)
-        open_ = np.ones(len(layout.view.goals), dtype=bool)
-        if self.config.links:
-            open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
+        open_ = self._open_goals(layout).copy()
         if self.config.satisfied and open_.size:
             rule = agent.effect_rule
             if layout.effect_goal.size:
@@ -485,6 +491,32 @@ class GoalValues:
                 risen = classes[layout.topdown_class] >= 1.0 - delta
                 open_[layout.topdown_goal[risen]] = False
         return open_
+
+    def _open_goals(self, layout: _Layout) -> np.ndarray:
+        """(G,) bool: the goals not retired (a mission goal never is), kept per layout and
+        version (a retirement changes the version)."""
+        kept = self._open
+        if kept is not None and kept[0] is layout and kept[1] == self.version:
+            return kept[2]
+        open_ = np.ones(len(layout.view.goals), dtype=bool)
+        if self.config.links:
+            open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
+        self._open = (layout, self.version, open_)
+        return open_
+
+    def _cnodes_of(self, agent: Agent) -> tuple[list[str], list[np.ndarray]]:
+        """The current view's C-Node keys and, per world policy, its C-Nodes' positions
+        (ascending); read from the view alone, so asking changes nothing."""
+        view = agent.view
+        n = len(agent.domain)
+        kept = self._cnode_index
+        if kept is not None and kept[0] is view and kept[1] == n:
+            return kept[2], kept[3]
+        keys = [str(c) for c in view.cnodes]
+        policy = view.cnode_policy if view.cnodes else np.zeros(0, np.int64)
+        positions = [np.flatnonzero(policy == p) for p in range(n)]
+        self._cnode_index = (view, n, keys, positions)
+        return keys, positions
 
     def needed_classes(self, agent: Agent) -> np.ndarray:
         """The classes the gates read (the top-down goals' P-Nodes' classes)."""
@@ -545,12 +577,14 @@ class GoalValues:
             return None
         view = agent.view
         layout = self.layout(agent)
+        keys, _ = self._cnodes_of(agent)
         thr = agent.config.activation_threshold
         covering = (cnodes > thr) & (classes[layout.cnode_class] > self.config.cover_threshold)
+        returns = self._returns
         known = [
             (c, got)
             for c in np.flatnonzero(covering).tolist()
-            if (got := self._returns.get(str(view.cnodes[c]))) is not None and got[0] >= 1.0
+            if (got := returns.get(keys[c])) is not None and got[0] >= 1.0
         ]
         if len(known) < 2:
             return None
@@ -580,16 +614,19 @@ class GoalValues:
         """The step's run: the most active C-Node of the executed policy (above the
         threshold, among those the step chose from) ran; a mission reward closes every open
         run of the trial with the discount to the power of the steps since it."""
-        view = agent.view
         self._return_step += 1
         policy = agent.domain_index.get(step.executed)
-        if policy is not None and step.cnodes_before.size:
-            # the C-Nodes the step made itself are not among those it chose from
-            mine = np.flatnonzero(view.cnode_policy[: step.cnodes_before.size] == policy)
+        before = step.cnodes_before
+        if policy is not None and before.size:
+            keys, positions = self._cnodes_of(agent)
+            mine = positions[policy]
+            if mine.size and mine[-1] >= before.size:
+                # the C-Nodes the step made itself are not among those it chose from
+                mine = mine[mine < before.size]
             if mine.size:
-                c = int(mine[np.argmax(step.cnodes_before[mine])])
-                if step.cnodes_before[c] > agent.config.activation_threshold:
-                    self._running.append((str(view.cnodes[c]), self._return_step))
+                c = int(mine[np.argmax(before[mine])])
+                if before[c] > agent.config.activation_threshold:
+                    self._running.append((keys[c], self._return_step))
         if any(step.drive_rewards.values()):
             gamma = self.config.return_discount
             for key, start in self._running:
@@ -633,9 +670,9 @@ class GoalValues:
         effect goal this step reached, count the reach and note the missions whose
         C-Nodes cover the state now (their classes evaluated whether or not the step read
         them)."""
-        view = layout.view
+        keys = layout.goal_keys
         if self._pending:
-            now = {str(view.goals[h]) for h in reached.tolist()}
+            now = {keys[h] for h in reached.tolist()}
             for key, waiting in self._pending:
                 counts = self._handoffs.setdefault(key, {})
                 for other in sorted(waiting & now):
@@ -653,9 +690,9 @@ class GoalValues:
             cover = classes[k] > self.config.cover_threshold
             covering = set(layout.mission_cnode_goal[cover].tolist())
         for g in hit.tolist():
-            key = str(view.goals[g])
+            key = keys[g]
             self._reaches[key] = self._reaches.get(key, 0.0) + 1.0
-            self._pending.append((key, {str(view.goals[h]) for h in covering - {g}}))
+            self._pending.append((key, {keys[h] for h in covering - {g}}))
 
     def reached(self, goals: list[int], missions: list[str]) -> None:
         """One more step of the trial, which rewarded ``goals`` (positions in the current
