@@ -543,9 +543,9 @@ class Agent:
         if self.values is not None:  # the lifelong method chooses by the valued goals
             valued = self.valued_goal_activations(classes)
             learned = np.maximum(goals, valued)
-            if np.any(learned > goals):  # a measured link made a goal active: it learns too
+            if (learned > goals).any():  # a measured link made a goal active: it learns too
                 wider = self._needed | self._needed_classes(learned)
-                if np.any(wider != self._needed):
+                if (wider != self._needed).any():
                     self._needed = wider
                     classes = self.class_activations(wider)
                 self._goals = learned

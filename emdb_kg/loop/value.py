@@ -121,6 +121,7 @@ from emdb_kg.loop.compiled import MemoryView
 
 if TYPE_CHECKING:
     from emdb_kg.loop.agent import Agent
+    from emdb_kg.loop.effectance import EffectRule
     from emdb_kg.loop.learning import Step
 
 __all__ = ["GoalValues", "ValueConfig", "clearly_best", "link_value"]
@@ -311,6 +312,10 @@ class _Layout:
     """... and their P-Nodes' classes, which the hand-overs read."""
     goal_keys: list[str]
     """Every goal's IRI as a string, the key of its evidence."""
+    rule: EffectRule
+    """The agent's effect rule and ..."""
+    topdown_delta: float
+    """... the rise that rewards a top-down goal (constants of the run, read once a view)."""
 
 
 def _link_key(child: URIRef, parent: URIRef) -> str:
@@ -410,6 +415,8 @@ class GoalValues:
             mission_cnode_goal=cnode_goal[mission],
             mission_cnode_class=cnode_class[mission],
             goal_keys=goal_keys,
+            rule=agent.effect_rule,
+            topdown_delta=agent.topdown_delta,
         )
         if old is not None:  # this trial's reaches move to the new positions
             moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
@@ -482,12 +489,11 @@ class GoalValues:
         layout = self.layout(agent)
         open_ = self._open_goals(layout).copy()
         if self.config.satisfied and open_.size:
-            rule = agent.effect_rule
             if layout.effect_goal.size:
-                present = rule.present_all(agent.state[layout.effect_dim])
+                present = layout.rule.present_all(agent.state[layout.effect_dim])
                 open_[layout.effect_goal[present]] = False
             if layout.topdown_goal.size:
-                delta = agent.topdown_delta
+                delta = layout.topdown_delta
                 risen = classes[layout.topdown_class] >= 1.0 - delta
                 open_[layout.topdown_goal[risen]] = False
         return open_
@@ -583,7 +589,7 @@ class GoalValues:
         returns = self._returns
         known = [
             (c, got)
-            for c in np.flatnonzero(covering).tolist()
+            for c in covering.nonzero()[0].tolist()
             if (got := returns.get(keys[c])) is not None and got[0] >= 1.0
         ]
         if len(known) < 2:
@@ -624,7 +630,7 @@ class GoalValues:
                 # the C-Nodes the step made itself are not among those it chose from
                 mine = mine[mine < before.size]
             if mine.size:
-                c = int(mine[np.argmax(before[mine])])
+                c = int(mine[before[mine].argmax()])
                 if before[c] > agent.config.activation_threshold:
                     self._running.append((keys[c], self._return_step))
         if any(step.drive_rewards.values()):
@@ -905,11 +911,11 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> np.ndarray:
             hit[g] = True
     if layout.effect_goal.size:
         before, after = step.before[layout.effect_dim], step.after[layout.effect_dim]
-        rule = agent.effect_rule
+        rule = layout.rule
         present = rule.present_all(before)
         hit[layout.effect_goal] |= ~present & rule.jumped(before, after)
     if layout.topdown_goal.size:
         k = layout.topdown_class
         rise = step.classes_after[k] - step.classes_before[k]
-        hit[layout.topdown_goal] |= rise > agent.topdown_delta
-    return np.flatnonzero(hit)
+        hit[layout.topdown_goal] |= rise > layout.topdown_delta
+    return hit.nonzero()[0]
