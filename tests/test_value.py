@@ -233,37 +233,74 @@ def _step(agent: Agent, before: np.ndarray, after: np.ndarray, **rewards: bool) 
 
 @given(
     st.lists(
-        st.sampled_from(["mission", "mission, not taken", "alone", "none"]),
+        st.lists(st.sampled_from(["reach", "wait", "mission", "elsewhere"]), max_size=6),
         min_size=21,
-        max_size=45,
+        max_size=40,
     )
 )
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=15, deadline=None)
 def test_a_goal_takes_the_share_of_activation_its_reaches_hand_over_to_the_mission(
-    handed: list[str],
+    trials: list[list[str]],
 ) -> None:
-    """An effect goal reached once a trial, whose floor has faded: its activation is the
-    attenuation times the discounted share of its reaches after which the mission's C-Node
-    covered the state and the mission was reached at the next step (shrunk by the prior),
-    times the mission's; a reach after which the mission did not follow, or whose state
-    only a goal that nothing activates covers, counts for nothing."""
+    """An effect goal whose floor has faded: its activation is the attenuation times the
+    discounted share of its reaches after which the mission was reached later in the trial,
+    before the goal was reached again (shrunk by the prior), times the mission's. A reach
+    the trial ends after, or that another reach of the goal follows before the mission,
+    counts for nothing, wherever the steps between lead (here a state only a goal that
+    nothing activates covers, or the mission's C-Node's)."""
     agent, values, parent, mission, states = _handing_over_agent()
     before = states["before"]
-    for to in handed:
-        after = states[to.split(",")[0]]
-        values.observe(agent, _step(agent, before, after))
-        values.observe(agent, _step(agent, after, after, classify=to == "mission"))
+    cfg = values.config
+    reaches, handed = np.zeros(len(trials)), np.zeros(len(trials))
+    for t, events in enumerate(trials):
+        state, waiting = before, False
+        for event in events:
+            if event == "reach":  # back to an open hand if needed, then close it on a fruit
+                if state is not before:
+                    values.observe(agent, _step(agent, state, before))
+                state = states["mission"]
+                values.observe(agent, _step(agent, before, state))
+                reaches[t] += 1
+                waiting = True
+            elif event == "mission":
+                values.observe(agent, _step(agent, state, state, classify=True))
+                handed[t] += waiting
+                waiting = False
+            else:  # a step that reaches nothing, to where the goal's state is or elsewhere
+                target = states["alone"] if event == "elsewhere" and state is not before else state
+                values.observe(agent, _step(agent, state, target))
+                state = target
         agent.trial += 1
         values.end_trial(agent)
-    cfg = values.config
-    weights = cfg.decay ** np.arange(1, len(handed) + 1)[::-1]
-    handed_over = np.array([t == "mission" for t in handed])
-    share = float(np.sum(weights * handed_over) / (weights.sum() + cfg.prior_trials))
+    weights = cfg.decay ** np.arange(1, len(trials) + 1)[::-1]
+    share = float(np.sum(weights * handed) / (np.sum(weights * reaches) + cfg.prior_trials))
     assert values.floor_scale(agent, parent) == 0.0  # its confidence never moved
     agent._perceived += 1
     acts = agent.valued_goal_activations()
     assert acts[mission] > 0.0
     assert acts[parent] == pytest.approx(agent.config.attenuation * share * acts[mission])
+
+
+def test_a_reach_hands_over_to_a_mission_steps_later_but_not_past_its_next_reach() -> None:
+    """The rule on one trial: reach, two steps, the mission: handed over; reach, reach,
+    the mission: one of two reaches handed over; a reach at the mission's own step: none."""
+    agent, values, parent, mission, states = _handing_over_agent()
+    before, closed = states["before"], states["mission"]
+    key, target = str(agent.view.goals[parent]), str(agent.view.goals[mission])
+    values.observe(agent, _step(agent, before, closed))
+    for _ in range(2):
+        values.observe(agent, _step(agent, closed, closed))
+    values.observe(agent, _step(agent, closed, closed, classify=True))
+    assert values._handoffs[key][target] == 1.0 and values._reaches[key] == 1.0
+    for _ in range(2):
+        values.observe(agent, _step(agent, before, closed))
+    values.observe(agent, _step(agent, closed, closed, classify=True))
+    assert values._handoffs[key][target] == 2.0 and values._reaches[key] == 3.0
+    values.observe(agent, _step(agent, before, closed, classify=True))
+    agent.trial += 1
+    values.end_trial(agent)
+    assert values._handoffs[key][target] == pytest.approx(2.0 * values.config.decay)
+    assert values._reaches[key] == pytest.approx(4.0 * values.config.decay)
 
 
 def test_a_measured_link_is_written_as_a_hand_over_that_validates() -> None:

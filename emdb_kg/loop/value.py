@@ -44,10 +44,13 @@ inside the P-Node "door open, facing it", since its class holds the closings too
 once such an effect goal is learned the paper gives it no floor either: nothing pulls
 it, and the run falls back to novelty. So the same relation is also measured on what
 the robot lives, for the hand-overs that matter most, from an effect goal to a mission:
-each reach of an effect goal counts, and it is a hand-over to a mission when, right after
-the reach, one of that mission's C-Nodes covers the state (its P-Node above
-``cover_threshold``; the missions' P-Nodes are evaluated for this whether or not the step
-read them) and the mission is reached at the next step. Discounted as the values are,
+each reach of an effect goal counts, and it is a hand-over to a mission when the mission
+is reached later in the trial, before the goal is reached again (of a goal reached again
+and again, only the last reach before the mission counts; a reach at the very step that
+reaches the mission does not precede it). So a step the mission needs (a pick-up before a
+delivery, a door opened before the goal) hands over at almost every reach, however many
+steps the mission takes after it, and an effect that comes about on every way, wanted or
+not (a row changed while driving), at few of its reaches. Discounted as the values are,
 the share of an effect goal's reaches that handed over to a mission, shrunk to 0 by
 ``prior_trials``, is a measured link from that goal to that mission. A goal uses its
 measured links only where its drive and its graph links bring it nothing in this state (where
@@ -306,10 +309,6 @@ class _Layout:
     effect_dim: np.ndarray
     is_effect: np.ndarray
     """(G,) bool: ``effect_goal`` as a mask."""
-    mission_cnode_goal: np.ndarray
-    """The goals of the missions' C-Nodes (one entry per such C-Node) ..."""
-    mission_cnode_class: np.ndarray
-    """... and their P-Nodes' classes, which the hand-overs read."""
     goal_keys: list[str]
     """Every goal's IRI as a string, the key of its evidence."""
     rule: EffectRule
@@ -361,11 +360,11 @@ class GoalValues:
         self._reaches: dict[str, float] = {}
         """Per goal: its (discounted) reaches, for the hand-over rates."""
         self._handoffs: dict[str, dict[str, float]] = {}
-        """Per goal, per goal: the (discounted) reaches that handed the state over to one
-        of the second goal's C-Nodes, which then reached it at the next step."""
-        self._pending: list[tuple[str, set[str]]] = []
-        """The last step's reaches of effect goals, with the goals whose C-Nodes covered
-        the state they left."""
+        """Per effect goal, per mission goal: the (discounted) reaches after which the
+        mission was reached before the effect goal was reached again in the trial."""
+        self._waiting: set[str] = set()
+        """The effect goals reached since the trial's last mission reward (each by its latest
+        reach), which the next mission reward hands over."""
         self.retirements: list[dict[str, Any]] = []
         self._returns: dict[str, list[float]] = {}
         """Per C-Node: its (discounted) runs, and the sums of their returns and squares."""
@@ -394,7 +393,6 @@ class GoalValues:
         effect = [(g, d) for g, d in view.effect_goals]
         missions = np.array([d is not None for d in view.goal_drive], dtype=bool)
         mission = missions[view.cnode_goal] if view.cnodes else np.zeros(0, dtype=bool)
-        cnode_goal = view.cnode_goal if view.cnodes else np.zeros(0, np.int64)
         cnode_class = view.pnode_class[view.cnode_pnode] if view.cnodes else np.zeros(0, np.int64)
         old = self._layout
         layout = _Layout(
@@ -412,8 +410,6 @@ class GoalValues:
             effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
             effect_dim=np.array([d for _, d in effect], dtype=np.int64),
             is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
-            mission_cnode_goal=cnode_goal[mission],
-            mission_cnode_class=cnode_class[mission],
             goal_keys=goal_keys,
             rule=agent.effect_rule,
             topdown_delta=agent.topdown_delta,
@@ -666,39 +662,28 @@ class GoalValues:
         reached = _reached(agent, layout, step)
         missions = [m for m, rewarded in step.drive_rewards.items() if rewarded]
         self.reached(reached.tolist(), missions)
-        self._observe_handoffs(agent, layout, step, reached)
+        self._observe_handoffs(layout, reached)
 
-    def _observe_handoffs(
-        self, agent: Agent, layout: _Layout, step: Step, reached: np.ndarray
-    ) -> None:
-        """Count the hand-overs the last step's reaches led to (a mission whose C-Node
-        covered the state after the reach and which this step rewarded); then, for every
-        effect goal this step reached, count the reach and note the missions whose
-        C-Nodes cover the state now (their classes evaluated whether or not the step read
-        them)."""
+    def _observe_handoffs(self, layout: _Layout, reached: np.ndarray) -> None:
+        """A mission this step reached takes over every effect goal's reach still waiting
+        (made at an earlier step of the trial, not followed by another reach of the goal);
+        then every effect goal this step reached counts the reach and waits (a reach it made
+        before and that still waits is not handed over)."""
         keys = layout.goal_keys
-        if self._pending:
-            now = {keys[h] for h in reached.tolist()}
-            for key, waiting in self._pending:
-                counts = self._handoffs.setdefault(key, {})
-                for other in sorted(waiting & now):
-                    counts[other] = counts.get(other, 0.0) + 1.0
-            self._pending = []
-        hit = reached[layout.is_effect[reached]]  # ascending, as ``reached`` is
-        if not hit.size:
-            return
-        covering: set[int] = set()
-        k = layout.mission_cnode_class
-        if k.size:
-            needed = np.zeros(len(agent.bank), dtype=bool)
-            needed[k] = True  # the missions' P-Nodes only (the same bits as a whole forward)
-            classes = agent.classes_at_least(step.after, needed)
-            cover = classes[k] > self.config.cover_threshold
-            covering = set(layout.mission_cnode_goal[cover].tolist())
+        if self._waiting:
+            missions = [keys[g] for g in reached.tolist() if layout.mission_goal[g]]
+            if missions:
+                for key in sorted(self._waiting):
+                    counts = self._handoffs.setdefault(key, {})
+                    for other in missions:
+                        if other != key:
+                            counts[other] = counts.get(other, 0.0) + 1.0
+                self._waiting = set()
+        hit = reached[layout.is_effect[reached]]
         for g in hit.tolist():
             key = keys[g]
             self._reaches[key] = self._reaches.get(key, 0.0) + 1.0
-            self._pending.append((key, {keys[h] for h in covering - {g}}))
+            self._waiting.add(key)
 
     def reached(self, goals: list[int], missions: list[str]) -> None:
         """One more step of the trial, which rewarded ``goals`` (positions in the current
@@ -749,7 +734,7 @@ class GoalValues:
             self._end_returns()
         self.version += 1  # what is kept by version (factors, hand-overs, floor scales) is stale
         self._first, self._last, self._mission_last, self._step = {}, {}, {}, 0
-        self._pending = []
+        self._waiting = set()
 
     def _retire(self, agent: Agent, layout: _Layout) -> None:
         """Retire what stays worthless over enough evidence; restore what climbs back."""
