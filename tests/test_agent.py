@@ -184,30 +184,3 @@ def test_the_goal_walk_is_repeated_only_for_the_same_inputs() -> None:
     while agent.trial < 60:
         agent.run_trial()
     assert reused > 0 and len(agent.view.goals) > 3
-
-
-def test_a_plug_in_reads_the_loops_forward_only_while_it_is_current() -> None:
-    """At every check a lifelong run makes after learning, the classes it asks for read the
-    same bits as a fresh forward of the state; the loop's own forward served some of those
-    checks, and a step that trained a class (a new revision) was evaluated again."""
-    from tests.helpers import fruit_shop_agent
-
-    agent = fruit_shop_agent(preset("lifelong"), seed=1, trials=80)
-    read = agent.classes_at_least
-    served = fresh = 0
-
-    def checked(state: np.ndarray, needed: np.ndarray) -> np.ndarray:
-        nonlocal served, fresh
-        got = read(state, needed)
-        if got is agent._classes:
-            served += 1
-        else:
-            fresh += 1
-        expected = agent.bank.activations(state, needed)
-        assert np.array_equal(got[needed], expected[needed])
-        return got
-
-    agent.classes_at_least = checked  # type: ignore[method-assign]
-    while agent.trial < 80:
-        agent.run_trial()
-    assert served > 0 and fresh > 0

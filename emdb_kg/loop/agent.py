@@ -162,7 +162,6 @@ class Agent:
         self._cnodes = np.zeros(0)
         self._perceived = 0  # counts the states perceived, so each has its own key
         self._classes_key: tuple[int, int, bytes | None] | None = None
-        self._classes_mask: np.ndarray | None = None  # the mask of that forward (None: all)
         self._needed = np.zeros(0, dtype=bool)  # the classes the iteration reads
         # the last goal walk: its view, its inputs (drives' activations, floors), its result
         self._goals_view: MemoryView | None = None
@@ -325,26 +324,7 @@ class Agent:
             else:
                 self._classes = np.zeros(0)
             self._classes_key = key
-            self._classes_mask = None if needed is None else needed.copy()
         return self._classes
-
-    def classes_at_least(self, state: np.ndarray, needed: np.ndarray) -> np.ndarray:
-        """The activations at ``state`` of at least the classes ``needed`` ((K,) bool): the
-        last forward's while it is of this state (the perceived array itself), these
-        classifiers and read them (a plug-in's check after learning, which mostly trains
-        nothing), else a forward of those alone, which leaves the loop's own forward as it
-        was. Other entries are whatever that forward read; read only ``needed``'s."""
-        key = self._classes_key
-        mask = self._classes_mask
-        if (
-            state is self.state
-            and key is not None
-            and key[:2] == (self._perceived, self.bank.revision)
-            and len(self._classes) == len(needed)
-            and (mask is None or bool(mask[needed].all()))
-        ):
-            return self._classes
-        return self.bank.activations(state, needed)
 
     def _needed_classes(self, goals: np.ndarray) -> np.ndarray:
         """(K,) bool: the classes an iteration reads, given the goals' activations.
