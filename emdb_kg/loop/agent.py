@@ -392,9 +392,9 @@ class Agent:
         activation is the same double."""
         view = self.view
         n = len(view.goals)
-        links, measured, drive_goals = self._walk_links(factors, handoffs)
+        links, measured = self._walk_links(factors, handoffs)
         start = [0.0] * n
-        for g, drive in drive_goals:
+        for g, drive in view.drive_goals:
             if drive in self.drives:
                 start[g] = self.drives[drive].activation
         if gates is None:
@@ -436,17 +436,15 @@ class Agent:
         self,
         factors: list[list[float]] | None,
         handoffs: list[list[tuple[int, float]]] | None,
-    ) -> tuple[
-        list[list[tuple[int, float]]], list[list[tuple[int, float]]] | None, list[tuple[int, str]]
-    ]:
+    ) -> tuple[list[list[tuple[int, float]]], list[list[tuple[int, float]]] | None]:
         """Per goal, its upstream links as (goal, weight) and its measured links likewise,
-        the weight multiplied out (attenuation x factor, attenuation x share), and the
-        goals a drive feeds; kept while the view and the factors' and measured links'
-        lists are the same objects (the value module keeps them per version)."""
+        the weight multiplied out (attenuation x factor, attenuation x share); kept while
+        the view and the factors' and measured links' lists are the same objects (the
+        value module keeps them per version)."""
         view = self.view
         kept = self._walk_weights
         if kept is not None and kept[0] is view and kept[1] is factors and kept[2] is handoffs:
-            return kept[3], kept[4], kept[5]
+            return kept[3], kept[4]
         links: list[list[tuple[int, float]]]
         if factors is None:
             links = view.goal_parents
@@ -462,9 +460,8 @@ class Agent:
         if handoffs is not None:
             attenuation = self.config.attenuation
             measured = [[(h, attenuation * share) for h, share in edges] for edges in handoffs]
-        drive_goals = [(g, d) for g, d in enumerate(view.goal_drive) if d is not None]
-        self._walk_weights = (view, factors, handoffs, links, measured, drive_goals)
-        return links, measured, drive_goals
+        self._walk_weights = (view, factors, handoffs, links, measured)
+        return links, measured
 
     def valued_goal_activations(self, classes: np.ndarray | None = None) -> np.ndarray:
         """The goal activations the lifelong method chooses by (the paper's without it).

@@ -50,6 +50,8 @@ class MemoryView:
     goal_own_class: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
     goal_class: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     goal_drive: list[str | None] = field(default_factory=list)
+    drive_goals: list[tuple[int, str]] = field(default_factory=list)
+    """(position, drive) of every goal a drive feeds directly, in goal order."""
     goal_effect: list[int | None] = field(default_factory=list)
     effect_goals: list[tuple[int, int]] = field(default_factory=list)
     """(position, dimension) of every environment-effect goal, in goal order."""
@@ -70,7 +72,7 @@ class MemoryView:
 
     def goals_of_drive(self, drive: str) -> list[int]:
         """Positions of the goals fed directly by the drive named ``drive``."""
-        return [g for g, d in enumerate(self.goal_drive) if d == drive]
+        return [g for g, d in self.drive_goals if d == drive]
 
 
 def compile_memory(ltm: LongTermMemory, policies: list[str]) -> MemoryView:
@@ -93,6 +95,7 @@ def compile_memory(ltm: LongTermMemory, policies: list[str]) -> MemoryView:
     own = np.array([_int(r["classIndex"]) for r in goal_rows], dtype=np.int64)
     view.goal_own_class = own >= 0
     view.goal_drive = [local_name(r["drive"]) or None for r in goal_rows]
+    view.drive_goals = [(g, d) for g, d in enumerate(view.goal_drive) if d is not None]
     view.goal_effect = [
         None if r["effectDimension"] is None else _int(r["effectDimension"]) for r in goal_rows
     ]

@@ -295,8 +295,6 @@ class _Layout:
     link_rows: np.ndarray
     goal_rows: np.ndarray
     mission_goal: np.ndarray
-    drive_goals: list[tuple[int, str]]
-    """(position, drive) of every goal a mission drive feeds."""
     topdown_goal: np.ndarray
     """The positions of the goals rewarded by their P-Node's rise ..."""
     topdown_class: np.ndarray
@@ -311,6 +309,10 @@ class _Layout:
     """(G,) bool: ``effect_goal`` as a mask."""
     goal_keys: list[str]
     """Every goal's IRI as a string, the key of its evidence."""
+    cnode_keys: list[str]
+    """Every C-Node's IRI as a string, the key of its return ..."""
+    policy_cnodes: list[np.ndarray]
+    """... and, per world policy, the positions of its C-Nodes (ascending)."""
     rule: EffectRule
     """The agent's effect rule and ..."""
     topdown_delta: float
@@ -345,9 +347,6 @@ class GoalValues:
         self._scales: tuple[tuple[int, int], list[float]] | None = None
         self._open: tuple[_Layout, int, np.ndarray] | None = None
         """The goals not retired, for a layout and version (:meth:`_open_goals`)."""
-        self._cnode_index: tuple[MemoryView, int, list[str], list[np.ndarray]] | None = None
-        """For a view and a number of policies: every C-Node's IRI as a string (the key of
-        its return) and, per policy, the positions of its C-Nodes (:meth:`_cnodes_of`)."""
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
@@ -402,7 +401,6 @@ class GoalValues:
             link_rows=self.links.positions(link_keys, self._carried_prior),
             goal_rows=self.goals.positions(goal_keys, self._carried_prior),
             mission_goal=missions,
-            drive_goals=[(g, d) for g, d in enumerate(view.goal_drive) if d is not None],
             topdown_goal=np.flatnonzero(topdown),
             topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
             cnode_class=cnode_class,
@@ -411,6 +409,11 @@ class GoalValues:
             effect_dim=np.array([d for _, d in effect], dtype=np.int64),
             is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
             goal_keys=goal_keys,
+            cnode_keys=[str(c) for c in view.cnodes],
+            policy_cnodes=[
+                np.flatnonzero(view.cnode_policy == p) if view.cnodes else np.zeros(0, np.int64)
+                for p in range(len(agent.domain))
+            ],
             rule=agent.effect_rule,
             topdown_delta=agent.topdown_delta,
         )
@@ -506,20 +509,6 @@ class GoalValues:
         self._open = (layout, self.version, open_)
         return open_
 
-    def _cnodes_of(self, agent: Agent) -> tuple[list[str], list[np.ndarray]]:
-        """The current view's C-Node keys and, per world policy, its C-Nodes' positions
-        (ascending); read from the view alone, so asking changes nothing."""
-        view = agent.view
-        n = len(agent.domain)
-        kept = self._cnode_index
-        if kept is not None and kept[0] is view and kept[1] == n:
-            return kept[2], kept[3]
-        keys = [str(c) for c in view.cnodes]
-        policy = view.cnode_policy if view.cnodes else np.zeros(0, np.int64)
-        positions = [np.flatnonzero(policy == p) for p in range(n)]
-        self._cnode_index = (view, n, keys, positions)
-        return keys, positions
-
     def needed_classes(self, agent: Agent) -> np.ndarray:
         """The classes the gates read (the top-down goals' P-Nodes' classes)."""
         layout = self.layout(agent)
@@ -579,7 +568,7 @@ class GoalValues:
             return None
         view = agent.view
         layout = self.layout(agent)
-        keys, _ = self._cnodes_of(agent)
+        keys = layout.cnode_keys
         thr = agent.config.activation_threshold
         covering = (cnodes > thr) & (classes[layout.cnode_class] > self.config.cover_threshold)
         returns = self._returns
@@ -620,8 +609,9 @@ class GoalValues:
         policy = agent.domain_index.get(step.executed)
         before = step.cnodes_before
         if policy is not None and before.size:
-            keys, positions = self._cnodes_of(agent)
-            mine = positions[policy]
+            layout = self.layout(agent)
+            keys = layout.cnode_keys
+            mine = layout.policy_cnodes[policy]
             if mine.size and mine[-1] >= before.size:
                 # the C-Nodes the step made itself are not among those it chose from
                 mine = mine[mine < before.size]
@@ -891,7 +881,7 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> np.ndarray:
     """The positions of the goals the step rewarded, by the rule of each goal's kind."""
     view = layout.view
     hit = np.zeros(len(view.goals), dtype=bool)
-    for g, drive in layout.drive_goals:  # a few mission goals, not every goal
+    for g, drive in layout.view.drive_goals:  # a few mission goals, not every goal
         if step.drive_rewards.get(drive, False):
             hit[g] = True
     if layout.effect_goal.size:
