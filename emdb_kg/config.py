@@ -157,7 +157,7 @@ class MethodConfig:
         return dataclasses.replace(self, **changes)
 
 
-VALUE_MECHANISMS = ("links", "satisfied", "fade", "habituate", "exploit", "returns")
+VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
 """The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
 
 LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains")

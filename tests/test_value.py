@@ -177,40 +177,6 @@ def test_fading_removes_the_floor_of_a_goal_that_stopped_learning() -> None:
     assert agent.valued_goal_activations()[parent] == 0.0
 
 
-@given(
-    st.lists(
-        st.lists(st.sampled_from(["reach", "mission", "both", "nothing"]), max_size=8),
-        min_size=1,
-        max_size=6,
-    )
-)
-@settings(max_examples=30, deadline=None)
-def test_an_effect_goal_reached_since_the_last_mission_reward_keeps_no_floor(
-    trials: list[list[str]],
-) -> None:
-    """After every step: the effect goal's floor is off exactly when it was reached in this
-    trial after the trial's last mission reward (a reach at the mission's own step does not
-    count), and its activation is then 0 (nothing links it to anything); every trial starts
-    with the floor on."""
-    agent, values, parent, _ = _agent(habituate=True)
-    floor = agent.internal["external_effectance"].goal_floors(agent)[parent]
-    assert floor > 0.0
-    for events in trials:
-        habituated = False
-        assert values.floor_scale(agent, parent) == 1.0
-        for event in events:
-            goals = [parent] if event in ("reach", "both") else []
-            missions = ["classify"] if event in ("mission", "both") else []
-            values.reached(goals, missions)
-            habituated = (habituated or event == "reach") and not missions
-            assert values.floor_scale(agent, parent) == (0.0 if habituated else 1.0)
-            agent._perceived += 1
-            acts = agent.valued_goal_activations()
-            assert acts[parent] == (0.0 if habituated else pytest.approx(floor))
-        agent.trial += 1
-        values.end_trial(agent)
-
-
 def _teach(agent: Agent, k: int, point: np.ndarray, antipoints: list[np.ndarray]) -> None:
     """Train class ``k`` until it is active at ``point`` and at none of ``antipoints``."""
     bank = agent.bank

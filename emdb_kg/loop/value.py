@@ -75,15 +75,6 @@ confidence over the last ``progress_window`` trials, over ``progress_scale`` (at
 1). A goal whose confidence no longer moves, because it is reached reliably or can
 never be learned, stops competing on its own account (what its links bring stays).
 
-**Habituation** (``habituate``). An unlearned effect goal's floor is there for the
-robot to try to bring the effect about; once it has, in this trial, bringing it about
-again before a mission is reached teaches less than going on: a key picked up need not
-be dropped to be picked up again, a passenger picked up need not be dropped off where
-the taxi stands. So an effect goal reached since the trial's last mission reward keeps
-no floor until a mission is reached again (a reach at the very step of the mission's
-reward does not count); what its links and measured links bring it stays. A mission
-reward and the end of the trial restore every floor.
-
 **Exploitation** (``exploit``). Where a mission goal's C-Node covers the state (its
 P-Node's activation is above ``cover_threshold``), the world policies are chosen from
 the mission's C-Nodes alone: no intrinsic goal, internal policy or novelty competes.
@@ -151,9 +142,6 @@ class ValueConfig:
     """A goal whose reward cannot come from the current state takes no activation."""
     fade: bool = False
     """Scale an effect goal's exploration floor by its measured learning progress."""
-    habituate: bool = False
-    """An effect goal reached since the trial's last mission reward keeps no floor until a
-    mission is reached again."""
     exploit: bool = False
     """Where a mission's C-Node covers the state, choose from the mission's C-Nodes
     (but for a measured share of exploration)."""
@@ -195,14 +183,7 @@ class ValueConfig:
     @property
     def any(self) -> bool:
         """Whether any mechanism is on."""
-        return (
-            self.links
-            or self.satisfied
-            or self.fade
-            or self.habituate
-            or self.exploit
-            or self.returns
-        )
+        return self.links or self.satisfied or self.fade or self.exploit or self.returns
 
 
 def link_value(
@@ -540,33 +521,17 @@ class GoalValues:
         return self.floor_scales(agent)[g]
 
     def floor_scales(self, agent: Agent) -> list[float]:
-        """Every goal's :meth:`floor_scale`, by position: its fading (kept while nothing
-        changed), and 0 for an effect goal habituated in this trial."""
+        """Every goal's :meth:`floor_scale`, by position (kept while nothing changed)."""
         layout = self.layout(agent)
         if self._scales is not None and self._scales[0] == (id(layout), self.version):
-            scales = self._scales[1]
+            return self._scales[1]
+        goals = layout.view.goals
+        if self.config.fade:
+            scales = [self._fade.get(str(goal), 1.0) for goal in goals]
         else:
-            goals = layout.view.goals
-            if self.config.fade:
-                scales = [self._fade.get(str(goal), 1.0) for goal in goals]
-            else:
-                scales = [1.0] * len(goals)
-            self._scales = ((id(layout), self.version), scales)
-        if not self.config.habituate:
-            return scales
-        habituated = self.habituated(layout)
-        if not habituated:
-            return scales
-        scales = list(scales)
-        for g in habituated:
-            scales[g] = 0.0
+            scales = [1.0] * len(goals)
+        self._scales = ((id(layout), self.version), scales)
         return scales
-
-    def habituated(self, layout: _Layout) -> list[int]:
-        """The effect goals reached in this trial since its last mission reward (positions
-        in ``layout``'s view)."""
-        last_mission = max(self._mission_last.values(), default=0)
-        return [g for g, s in self._last.items() if s > last_mission and layout.is_effect[g]]
 
     def exploiting(self, agent: Agent, goals: np.ndarray, classes: np.ndarray) -> np.ndarray | None:
         """(C,) bool: the C-Nodes to choose from when a mission's C-Node covers the state
@@ -679,17 +644,15 @@ class GoalValues:
     def observe(self, agent: Agent, step: Step) -> None:
         """Record which goals (and missions) the step rewarded, for this trial's evidence,
         and where the reached effect goals handed the state over to."""
-        cfg = self.config
-        if cfg.returns:
+        if self.config.returns:
             self._observe_returns(agent, step)
-        if not cfg.links and not cfg.habituate:
+        if not self.config.links:
             return
         layout = self.layout(agent)
         reached = _reached(agent, layout, step)
         missions = [m for m, rewarded in step.drive_rewards.items() if rewarded]
         self.reached(reached.tolist(), missions)
-        if cfg.links:
-            self._observe_handoffs(layout, reached)
+        self._observe_handoffs(layout, reached)
 
     def _observe_handoffs(self, layout: _Layout, reached: np.ndarray) -> None:
         """A mission this step reached takes over every effect goal's reach still waiting
