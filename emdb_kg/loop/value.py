@@ -881,7 +881,7 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> np.ndarray:
     """The positions of the goals the step rewarded, by the rule of each goal's kind."""
     view = layout.view
     hit = np.zeros(len(view.goals), dtype=bool)
-    for g, drive in layout.view.drive_goals:  # a few mission goals, not every goal
+    for g, drive in view.drive_goals:  # a few mission goals, not every goal
         if step.drive_rewards.get(drive, False):
             hit[g] = True
     if layout.effect_goal.size:
