@@ -108,6 +108,13 @@ class MethodConfig:
     goal_miss_threshold: float = 0.1
     """An unrewarded state counts as a failure of the goal's class when predicted above it."""
 
+    # --- learning
+    explain_every_reward: bool = False
+    """Give every goal the step rewarded a C-Node of the executed policy when it has none,
+    even where another goal's C-Node took the step's point (the paper makes a node only for
+    a reward no C-Node explained, so a goal whose reward comes with another's never gets a
+    C-Node of that policy; ``lifelong``'s ``explain``)."""
+
     # --- trials
     iterations_per_trial: int | None = None
     """A trial ends after this many iterations, or on the terminal reward (None: the
@@ -160,19 +167,22 @@ class MethodConfig:
 VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
 """The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
 
-LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains")
-"""Every mechanism ``lifelong`` adds to ``combined``: the value switches, and ``chains``,
-top-down discovery's chains of any depth (``combined`` keeps the paper's depth 1)."""
+LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain")
+"""Every mechanism ``lifelong`` adds to ``combined``: the value switches, ``chains``
+(top-down discovery's chains of any depth; ``combined`` keeps the paper's depth 1) and
+``explain`` (a C-Node for every rewarded goal the executed policy has none for)."""
 
 
 def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
-    """``combined`` with ``mechanisms`` of ``lifelong``'s on (value switches, ``chains``)."""
+    """``combined`` with ``mechanisms`` of ``lifelong``'s on (value switches, ``chains``,
+    ``explain``)."""
     switches = {m: True for m in mechanisms if m in VALUE_MECHANISMS}
     depth = None if "chains" in mechanisms else TopDownConfig().max_chain_depth
     return MethodConfig(
         name=name,
         value=ValueConfig(**switches),
         internal_effectance=TopDownConfig(max_chain_depth=depth),
+        explain_every_reward="explain" in mechanisms,
     )
 
 
@@ -195,8 +205,9 @@ METHODS: dict[str, MethodConfig] = {
     "lifelong": _with_mechanisms("lifelong", LIFELONG_MECHANISMS),
 }
 """The paper's three methods, and ``lifelong``: ``combined`` with every mechanism of
-:mod:`emdb_kg.loop.value` and top-down chains of any depth (``chains``: the returns choose
-among the deeper goals' C-Nodes), one setting for every world."""
+:mod:`emdb_kg.loop.value`, top-down chains of any depth (``chains``: the returns choose
+among the deeper goals' C-Nodes) and a C-Node for every rewarded goal left without one
+(``explain``), one setting for every world."""
 
 PAPER_METHODS = ("baseline", "top-down", "combined")
 """The paper's methods, whose recorded series never move."""

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 from rdflib import URIRef
 
 from emdb_kg.config import ABLATIONS, METHODS, PAPER_METHODS, VALUE_MECHANISMS, MethodConfig, preset
+from emdb_kg.loop import learning
 from emdb_kg.loop.agent import Agent
 from emdb_kg.loop.effectance import ExternalEffectance
 from emdb_kg.loop.learning import Step
@@ -403,13 +404,14 @@ def _as_combined(config: MethodConfig) -> MethodConfig:
         name="combined",
         value=ValueConfig(),
         internal_effectance=preset("combined").internal_effectance,
+        explain_every_reward=False,
     )
 
 
 def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> None:
     """The paper's methods run as they did; lifelong is combined with every mechanism on
-    (the value switches, and chains of any depth), and each ablation is combined with
-    exactly one."""
+    (the value switches, chains of any depth, explain), and each ablation is combined
+    with exactly one."""
     for name in PAPER_METHODS:
         assert not preset(name).value.any
         assert fruit_shop_agent(preset(name), trials=100).values is None
@@ -417,10 +419,13 @@ def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> Non
     assert _as_combined(lifelong) == combined
     assert all(getattr(lifelong.value, m) for m in VALUE_MECHANISMS)
     assert lifelong.internal_effectance.max_chain_depth is None
+    assert lifelong.explain_every_reward
     assert combined.internal_effectance.max_chain_depth == 1
+    assert not any(preset(name).explain_every_reward for name in PAPER_METHODS)
     for name, config in ABLATIONS.items():
         switches = [getattr(config.value, m) for m in VALUE_MECHANISMS]
         switches.append(config.internal_effectance.max_chain_depth is None)
+        switches.append(config.explain_every_reward)
         assert sum(switches) == 1, name
         assert _as_combined(config) == combined, name
 
@@ -437,3 +442,49 @@ def test_a_lifelong_run_writes_values_that_validate_and_resumes_identically(tmp_
     assert all(0.0 <= float(r["value"]) <= 1.0 for r in rows)
     assert first.memory.validate().conforms
     assert isinstance(URIRef(rows[0]["item"]), URIRef)
+
+
+@given(
+    st.lists(st.tuples(st.booleans(), st.booleans()), min_size=1, max_size=4),
+    st.booleans(),
+)
+@settings(max_examples=40, deadline=None)
+def test_explain_gives_the_first_rewarded_goal_without_a_cnode_one(
+    goals: list[tuple[bool, bool]], explain: bool
+) -> None:
+    """Points for a step that rewarded several goals, some with a C-Node of the executed
+    policy: the paper's rule makes a node only when none of them had one (for the first
+    rewarded goal); ``explain_every_reward`` makes one for the first rewarded goal without
+    a C-Node of that policy, whether or not another's C-Node took the point; never more
+    than one a step."""
+    agent = fruit_shop_agent(preset("combined").replace(explain_every_reward=explain))
+    policy = agent.domain[0]
+    state = np.zeros_like(agent.state)
+    made = [
+        agent.new_goal(f"goal {i}", origin="environment-effect", own_class=True)
+        for i in range(len(goals))
+    ]
+    for goal, (has_cnode, _) in zip(made, goals, strict=True):
+        if has_cnode:
+            agent.new_pnode_and_cnode(goal, policy, state)
+    agent.refresh_view()
+    view = agent.view
+    rewarded = [view.goal_pos[g] for g, (_, hit) in zip(made, goals, strict=True) if hit]
+    step = Step(
+        before=state,
+        classes_before=np.zeros(len(agent.bank)),
+        goals_before=np.full(len(view.goals), 0.8),
+        cnodes_before=np.full(len(view.cnodes), 0.5),
+        drives_before={},
+        executed=policy,
+    )
+    learning._points(agent, step, rewarded, {})
+    agent.refresh_view()
+    new = [
+        (agent.view.goals[agent.view.cnode_goal[c]], agent.domain[agent.view.cnode_policy[c]])
+        for c in range(len(view.cnodes), len(agent.view.cnodes))
+    ]
+    lacking = [g for g, (has, hit) in zip(made, goals, strict=True) if hit and not has]
+    point_taken = any(has and hit for has, hit in goals)
+    expected = lacking[:1] if explain or not point_taken else []
+    assert new == [(g, policy) for g in expected]

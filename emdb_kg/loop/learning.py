@@ -12,7 +12,12 @@ The learning stage of the paper's section 2, with the reference's rules:
    first: the first whose goal was rewarded gains the prior state as a point
    of its P-Node; the others whose P-Node was active gain it as an antipoint.
    A reward no C-Node explains creates a new P-Node and C-Node (and, for a
-   mission drive without a goal yet, the mission goal).
+   mission drive without a goal yet, the mission goal). With
+   ``explain_every_reward`` (``lifelong``) the first rewarded goal the executed
+   policy has no C-Node for gets one even when another goal's C-Node took the
+   point: a step that rewards two goals at once (in Taxi a drive to a landmark can
+   reach a row's effect goal and the mission's sub-goal) would otherwise give its
+   policy to the first goal's C-Node alone, and the other goal would never get one.
 3. **Training** of the classes whose prediction disagreed, then the internal
    policies' reactions.
 """
@@ -133,12 +138,14 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
                 point_added = True
         elif step.classes_before[k] > thr:
             agent.bank.add_sample(k, step.before, False)
-    if point_added:
+    if point_added and not agent.config.explain_every_reward:
         return
     for g in rewarded:
         if g not in explained:
             agent.new_pnode_and_cnode(view.goals[g], step.executed, step.before)
             return
+    if point_added:
+        return
     for mission, reward in drive_rewards.items():
         linked = view.goals_of_drive(mission)
         if reward and not linked and step.drives_before[mission] > thr:
