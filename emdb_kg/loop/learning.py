@@ -140,11 +140,11 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
             agent.bank.add_sample(k, step.before, False)
     if point_added and not agent.config.explain_every_reward:
         return
-    for g in rewarded:
+    for g in rewarded:  # the first rewarded goal without a C-Node of this policy
         if g not in explained:
             agent.new_pnode_and_cnode(view.goals[g], step.executed, step.before)
             return
-    if point_added:
+    if point_added:  # explained: no mission goal to make
         return
     for mission, reward in drive_rewards.items():
         linked = view.goals_of_drive(mission)
