@@ -1,0 +1,168 @@
+"""The unlearning test's noise floor: how often a run that never changes fails it.
+
+The unlearning test (``bench/lifelong_report.py``) sets a run's last 100 episodes against
+its *best* earlier 100-episode window. The best of many windows lies above the run's rate
+by chance, so a run whose every episode comes from one distribution can fail it too: at a
+success rate of 0.95 the sd of a 100-episode window is 0.022, and the best of some
+hundred overlapping windows lies about two of them above the rate.
+
+For each run this measures that floor on the run itself. Its *null* is the run's own
+second half, resampled episode by episode (with replacement, an episode's success and
+steps together) to the run's full length, ``--samples`` times (seeded by ``--seed``): a
+run with the same late rate and spread that never changes. Per run it prints the test,
+the null's pass rate (how often such a run passes), and a p-value: the share of null runs
+whose last window lies at least as far below their best window, in success, as the run's
+own (with the add-one rule). Per world, the passes the null expects (the sum of the pass
+rates) stand beside the passes observed: a world whose failures are what the null expects
+has not shown unlearning; a run with a small p-value has.
+
+Run: ``python bench/unlearning_noise.py FOLDER...`` with benchmark folders (a
+``table.json`` and ``episodes/``) or reproductions (``METHOD/seed-N/trials.csv``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from lifelong_report import STRIDE, WINDOW, unlearning
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run's episodes: success (0 or 1) and steps, in order."""
+
+    name: str
+    success: np.ndarray
+    steps: np.ndarray
+
+
+def window_tests(success: np.ndarray, steps: np.ndarray) -> dict[str, np.ndarray]:
+    """The unlearning test of many runs at once: ``success`` and ``steps`` of shape (B, n)
+    give, per run, its last window's and best earlier window's success and steps and
+    whether it passes, the same windows and rule as :func:`lifelong_report.unlearning`."""
+    n = success.shape[1]
+    starts = np.arange(0, max(0, n - 2 * WINDOW + 1), STRIDE)
+
+    def means(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        total = np.concatenate([np.zeros((values.shape[0], 1)), values.cumsum(axis=1)], axis=1)
+        last = (total[:, n] - total[:, n - WINDOW]) / WINDOW
+        earlier = (total[:, starts + WINDOW] - total[:, starts]) / WINDOW
+        return last, earlier
+
+    last_s, earlier_s = means(success)
+    last_t, earlier_t = means(steps)
+    best_s = earlier_s.max(axis=1) if starts.size else last_s
+    best_t = earlier_t.min(axis=1) if starts.size else last_t
+    return {
+        "last_success": last_s,
+        "best_success": best_s,
+        "last_steps": last_t,
+        "best_steps": best_t,
+        "passed": (last_s >= best_s - 0.05) | (last_t <= 1.1 * best_t),
+    }
+
+
+def null_of(run: Run, samples: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """The test over ``samples`` runs resampled from the run's second half."""
+    n = run.success.size
+    late = np.arange(n // 2, n)
+    picked = rng.choice(late, size=(samples, n), replace=True)
+    return window_tests(run.success[picked].astype(float), run.steps[picked].astype(float))
+
+
+def assess(run: Run, samples: int, rng: np.random.Generator) -> dict[str, float | bool]:
+    """The run's own test, the null's pass rate, and the p-value of its success deficit."""
+    own = unlearning(run.success.tolist(), run.steps.tolist())
+    null = null_of(run, samples, rng)
+    deficit = own["best_success"] - own["last_success"]
+    null_deficit = null["best_success"] - null["last_success"]
+    return {
+        **own,
+        "null_pass": float(null["passed"].mean()),
+        "p_value": float((1 + np.count_nonzero(null_deficit >= deficit - 1e-12)) / (samples + 1)),
+    }
+
+
+def _csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def load(folder: Path, method: str) -> list[Run]:
+    """The runs of ``method`` in a benchmark folder or a reproduction folder."""
+    if (folder / "table.json").is_file():
+        table = json.loads((folder / "table.json").read_text())
+        runs = []
+        for entry in table["methods"].get(method, {}).get("runs", []):
+            rows = _csv(folder / "episodes" / f"{method}-seed{entry['seed']}.csv")
+            runs.append(
+                Run(
+                    f"seed {entry['seed']}",
+                    np.array([float(r["success"]) for r in rows]),
+                    np.array([float(r["primitive_steps"]) for r in rows]),
+                )
+            )
+        return runs
+    runs = []
+    for seed in sorted((folder / method).glob("seed-*"), key=lambda p: int(p.name[5:])):
+        if (seed / "trials.csv").is_file():
+            rows = _csv(seed / "trials.csv")
+            runs.append(
+                Run(
+                    seed.name.replace("-", " "),
+                    np.array([float(r["success"]) for r in rows]),
+                    np.array([float(r["iterations"]) for r in rows]),
+                )
+            )
+    return runs
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("folders", nargs="+", type=Path)
+    parser.add_argument("--method", default="lifelong")
+    parser.add_argument("--samples", type=int, default=2000)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    for folder in args.folders:
+        runs = load(folder, args.method)
+        if not runs:
+            print(f"\n{folder}: no runs of {args.method}")
+            continue
+        print(
+            f"\n### {folder} ({args.method}, null: {args.samples} resamples of each run's "
+            "second half)\n"
+        )
+        print(
+            "| run | last 100 success | best earlier | last steps | best steps | passes "
+            "| null pass rate | p-value |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        expected, observed = 0.0, 0
+        for run in runs:
+            got = assess(run, args.samples, rng)
+            expected += float(got["null_pass"])
+            observed += bool(got["passed"])
+            print(
+                f"| {run.name} | {got['last_success']:.2f} | {got['best_success']:.2f} "
+                f"| {got['last_steps']:.2f} | {got['best_steps']:.2f} "
+                f"| {'yes' if got['passed'] else 'no'} | {got['null_pass']:.2f} "
+                f"| {got['p_value']:.3f} |"
+            )
+        print(
+            f"\npasses: {observed}/{len(runs)} observed, {expected:.1f} expected of runs "
+            "that never change"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,91 @@
+"""The unlearning test's noise floor (``bench/unlearning_noise.py``): its batched test is
+the report's test, and its null tells a run that never changes from one that fell."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+BENCH = Path(__file__).resolve().parent.parent / "bench"
+
+
+def _module(name: str) -> ModuleType:
+    """A bench script, imported from its file (bench/ is not a package)."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+noise = _module("unlearning_noise")
+report = _module("lifelong_report")
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(min_value=100, max_value=600),
+    rate=st.floats(min_value=0.0, max_value=1.0),
+    seed=st.integers(min_value=0, max_value=2**32 - 1),
+)
+def test_the_batched_test_is_the_reports_test(n: int, rate: float, seed: int) -> None:
+    """Over random runs (success 0/1, integer steps), every field and the verdict of the
+    batched windows equal :func:`lifelong_report.unlearning`'s, run by run."""
+    rng = np.random.default_rng(seed)
+    success = (rng.random((5, n)) < rate).astype(float)
+    steps = rng.integers(1, 60, size=(5, n)).astype(float)
+    batched = noise.window_tests(success, steps)
+    for b in range(5):
+        one = report.unlearning(success[b].tolist(), steps[b].tolist())
+        for key in ("last_success", "best_success", "last_steps", "best_steps"):
+            assert batched[key][b] == one[key]
+        assert bool(batched["passed"][b]) == one["passed"]
+
+
+def _steps(success: np.ndarray) -> np.ndarray:
+    """Steps of episodes: a success in 20, a failure runs to a timeout of 50."""
+    return np.where(success > 0, 20.0, 50.0)
+
+
+def test_runs_that_never_change_are_what_their_null_expects() -> None:
+    """Forty runs at 0.95 throughout: their p-values fall under 0.05 about as often as
+    chance has it (at most 6 of 40, against 2 expected), and their passes are about
+    what their nulls' pass rates add up to."""
+    rng = np.random.default_rng(0)
+    p_values, passes, expected = [], 0, 0.0
+    for _ in range(40):
+        success = (rng.random(1000) < 0.95).astype(float)
+        got = noise.assess(noise.Run("steady", success, _steps(success)), 300, rng)
+        p_values.append(got["p_value"])
+        passes += bool(got["passed"])
+        expected += got["null_pass"]
+    assert sum(p < 0.05 for p in p_values) <= 6
+    assert abs(passes - expected) <= 8  # a binomial sd of about 3 runs
+
+
+def test_a_run_that_fell_has_a_small_p_value() -> None:
+    """A run at 0.95 whose last 150 episodes fall to 0.6 fails the test, and its null (its
+    own second half, the fall in it too) puts its last window far below what it expects."""
+    rng = np.random.default_rng(0)
+    n = 1500
+    fell = (rng.random(n) < 0.95).astype(float)
+    fell[-150:] = (rng.random(150) < 0.6).astype(float)
+    got = noise.assess(noise.Run("fell", fell, _steps(fell)), 500, rng)
+    assert not got["passed"]
+    assert got["p_value"] < 0.01
+
+
+def test_a_perfect_run_always_passes_its_null() -> None:
+    """Every episode a success in the same steps: every resample passes, p-value 1."""
+    run = noise.Run("perfect", np.ones(400), np.full(400, 7.0))
+    got = noise.assess(run, 200, np.random.default_rng(0))
+    assert got["passed"] and got["null_pass"] == 1.0 and got["p_value"] == 1.0
