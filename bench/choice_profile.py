@@ -18,9 +18,14 @@ and why the right policy could lose there:
 - **goal dormant**: a P-Node is active, but none of its C-Nodes' goals is;
 - **weak**: a C-Node is active, at most ``novelty weight`` (it then loses to novelty
   often); the mean depth of its goal below a mission says how much attenuation
-  (0.7 per level) cost;
+  (0.7 per level) cost (a goal no chain of graph links joins to a mission, active by its
+  floor or a measured hand-over, is counted apart);
 - **lost the draw**: a C-Node of it is active above that, and the softmax drew another
   policy all the same.
+
+With ``--winners N`` it also names, per step, the N commonest winners of the draws the
+right policy lost: the policy drawn and the goal of its most active C-Node (with that
+goal's depth below a mission), so a loss can be traced to the nodes that took it.
 
 The goals read are those the method chooses by (``lifelong``'s valued activations; the
 paper's for the others). The probes read the bank without touching the agent's own
@@ -37,6 +42,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from rdflib import RDFS
 
 from emdb_kg.config import METHODS, preset
 from emdb_kg.loop.agent import Agent
@@ -51,7 +57,9 @@ INTERNAL_POLICIES = tuple(p.name for p in PLUGINS)
 REASONS = ("no C-Node", "P-Node silent", "goal dormant", "weak", "lost the draw")
 
 
-def _why_not(agent: Agent, policy: str, acts: dict[str, float]) -> tuple[str, int | None]:
+def _why_not(
+    agent: Agent, policy: str, acts: dict[str, float]
+) -> tuple[str, tuple[int | None] | None]:
     """Why ``policy``, the right one here, could lose this iteration (module docstring).
 
     Reads the bank directly (a full forward of this state, which its cache serves) and the
@@ -75,14 +83,41 @@ def _why_not(agent: Agent, policy: str, acts: dict[str, float]) -> tuple[str, in
         live,
         key=lambda c: goals[view.cnode_goal[c]] * classes[view.pnode_class[view.cnode_pnode[c]]],
     )
-    depth = _depth(agent, int(view.cnode_goal[best]))
+    depth = (_depth(agent, int(view.cnode_goal[best])),)  # (None,): no link to a mission
     if acts[policy] <= agent.internal["novelty"].weight:
         return "weak", depth
     return "lost the draw", depth
 
 
-def _depth(agent: Agent, g: int) -> int:
-    """Links from goal ``g`` up to a goal with a drive (its distance from a mission)."""
+def _winner(agent: Agent, policy: str, labels: dict[str, str]) -> str:
+    """The goal of ``policy``'s most active C-Node in this state (by the goals the method
+    chooses by, times its P-Node), named by its label and its depth below a mission;
+    ``labels`` caches the labels read from the memory."""
+    view = agent.view
+    index = agent.domain.index(policy)
+    mine = np.flatnonzero(view.cnode_policy == index) if view.cnodes else np.zeros(0, int)
+    if mine.size == 0:
+        return f"{policy} (no C-Node)"
+    classes = agent.bank.activations(agent.state)
+    goals = agent.valued_goal_activations(classes)
+    best = max(
+        mine.tolist(),
+        key=lambda c: goals[view.cnode_goal[c]] * classes[view.pnode_class[view.cnode_pnode[c]]],
+    )
+    g = int(view.cnode_goal[best])
+    key = str(view.goals[g])
+    if key not in labels:
+        label = agent.ltm.graph.value(view.goals[g], RDFS.label)
+        labels[key] = str(label) if label is not None else key.rsplit("/", 1)[-1]
+    depth = _depth(agent, g)
+    where = "no link to a mission" if depth is None else f"depth {depth}"
+    return f"{policy} via '{labels[key]}' ({where})"
+
+
+def _depth(agent: Agent, g: int) -> int | None:
+    """Links from goal ``g`` up to a goal with a drive (its distance from a mission), or
+    None when no chain of graph links leads to one (the goal's activation then comes from
+    its floor or a measured hand-over)."""
     view = agent.view
     frontier, seen, depth = [g], {g}, 0
     while frontier:
@@ -91,7 +126,7 @@ def _depth(agent: Agent, g: int) -> int:
         frontier = [p for x in frontier for p, _ in view.goal_parents[x] if p not in seen]
         seen.update(frontier)
         depth += 1
-    return depth
+    return None
 
 
 def _right_policy(world: Any) -> str | None:
@@ -120,13 +155,28 @@ def _agent(
 
 
 def profile(
-    method: str, seed: int, *, world_name: str, trials: int, budget: int, steps: bool = False
+    method: str,
+    seed: int,
+    *,
+    world_name: str,
+    trials: int,
+    budget: int,
+    steps: bool = False,
+    winners: bool = False,
 ) -> dict[str, Any]:
-    """Counts of the pickers over the last 100 trials and, with ``steps``, the split by step."""
+    """Counts of the pickers over the last 100 trials and, with ``steps``, the split by step
+    (with ``winners``, what won the draws the right policy lost, by step)."""
     agent, world, meter = _agent(method, world_name, seed, trials, budget)
     per_trial: dict[int, dict[str, Any]] = defaultdict(
-        lambda: {"counts": Counter(), "picked": [], "steps": defaultdict(Counter), "depths": []}
+        lambda: {
+            "counts": Counter(),
+            "picked": [],
+            "steps": defaultdict(Counter),
+            "depths": [],
+            "winners": [],
+        }
     )
+    labels: dict[str, str] = {}
     pick = agent.select_policy
 
     def recording(acts: dict[str, float]) -> str:
@@ -154,7 +204,9 @@ def profile(
         reason, depth = _why_not(agent, right, acts)
         cell[f"{kind}: {reason}"] += 1
         if depth is not None:
-            row["depths"].append((right, depth))
+            row["depths"].append((right, depth[0]))
+        if winners and kind == "other policy" and reason == "lost the draw":
+            row["winners"].append((right, _winner(agent, choice, labels)))
         return choice
 
     agent.select_policy = recording  # type: ignore[method-assign, unused-ignore]
@@ -169,7 +221,8 @@ def profile(
     counts: Counter[str] = Counter()
     picked: list[float] = []
     by_step: dict[str, Counter[str]] = defaultdict(Counter)
-    depths: dict[str, list[int]] = defaultdict(list)
+    depths: dict[str, list[int | None]] = defaultdict(list)
+    won: dict[str, Counter[str]] = defaultdict(Counter)
     for t in last:
         row = per_trial[t]
         counts.update(row["counts"])
@@ -178,6 +231,8 @@ def profile(
             by_step[step].update(cell)
         for step, depth in row["depths"]:
             depths[step].append(depth)
+        for step, winner in row["winners"]:
+            won[step][winner] += 1
     return {
         "counts": counts,
         "activation": sum(picked) / len(picked) if picked else float("nan"),
@@ -185,6 +240,7 @@ def profile(
         "success": sum(r.success for r in records[-100:]) / len(last),
         "by_step": by_step,
         "depths": depths,
+        "winners": won,
     }
 
 
@@ -197,6 +253,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", action="store_true", help="split each method by task step")
     parser.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods")
+    parser.add_argument(
+        "--winners", type=int, default=0, help="with --steps: name the N commonest winners"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     names = ["domain", *INTERNAL_POLICIES]
@@ -214,6 +273,7 @@ def main() -> None:
             trials=args.trials,
             budget=args.budget,
             steps=args.steps,
+            winners=args.winners > 0,
         )
         total = sum(r["counts"].values())
         shares = " ".join(f"{100 * r['counts'][n] / total:>19.1f}%" for n in names)
@@ -242,11 +302,18 @@ def main() -> None:
                 for why in REASONS
                 if row[f"{k}: {why}"]
             )
-            mean_depth = f"; depth {np.mean(depth):.2f}" if depth else ""
+            linked = [d for d in depth or [] if d is not None]
+            mean_depth = f"; depth {np.mean(linked):.2f}" if linked else ""
+            if depth and len(linked) < len(depth):
+                mean_depth += (
+                    f" ({len(depth) - len(linked)} of {len(depth)} not linked to a mission)"
+                )
             print(
                 f"{step:<14} {row['trials']:>6} {n:>10} {cells}\n{'':<32} {reasons or '-'}"
                 f"{mean_depth}"
             )
+            for winner, count in r["winners"][step].most_common(args.winners):
+                print(f"{'':<32} lost to {winner}: {100 * count / n:.1f}%")
 
 
 if __name__ == "__main__":
