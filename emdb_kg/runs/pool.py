@@ -45,7 +45,9 @@ def run_tasks(
     ``task`` must be a module-level function (it is pickled to the workers).
     With ``workers <= 1`` and the process backend, everything runs here, in order.
     ``backend`` and ``address`` are checked by :func:`check_backend`. A task's error is
-    raised here as the task raised it, on either backend.
+    raised here as the task raised it, on either backend, as soon as it arrives: the
+    tasks not started are cancelled, and only those already running are waited for (a
+    pool left to drain would run every queued task before the error is seen).
     """
     check_backend(backend, address)
     results: list[_R] = []
@@ -89,6 +91,10 @@ def run_tasks(
         return results
     with ProcessPoolExecutor(max_workers=workers) as pool:
         futures = [pool.submit(task, *a) for a in arguments]
-        for future in as_completed(futures):
-            finished(future.result())
+        try:
+            for future in as_completed(futures):
+                finished(future.result())
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
     return results
