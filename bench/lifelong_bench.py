@@ -25,6 +25,7 @@ from typing import Any
 import torch
 
 from emdb_kg.config import preset
+from emdb_kg.perception.bank import ClassifierBank
 from emdb_kg.runs.experiments import run_one
 from emdb_kg.runs.worlds import make_world
 
@@ -67,12 +68,43 @@ class _TimedWorld:
         return self._clocked(self.world.step, *args, **kwargs)
 
 
-def _timed(method: str, world_name: str, trials: int) -> tuple[float, float, int]:
-    """CPU seconds of the run, of the world within it, and the iterations."""
+class _TrainingClock:
+    """While entered, ``ClassifierBank.train_pending`` adds its CPU time to ``seconds``
+    (the bank is built inside the run, so its class is what can be clocked); the method
+    is put back on exit."""
+
+    def __enter__(self) -> _TrainingClock:
+        self.seconds = 0.0
+        self._original = original = ClassifierBank.train_pending
+
+        def clocked(bank: ClassifierBank, *args: Any, **kwargs: Any) -> Any:
+            start = time.process_time()
+            try:
+                return original(bank, *args, **kwargs)
+            finally:
+                self.seconds += time.process_time() - start
+
+        ClassifierBank.train_pending = clocked  # type: ignore[method-assign,assignment]
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        ClassifierBank.train_pending = self._original  # type: ignore[method-assign]
+
+
+def _timed(method: str, world_name: str, trials: int) -> dict[str, float]:
+    """CPU seconds of the run, of the world within it and of the training within it, and
+    the iterations."""
     world = _TimedWorld(make_world(world_name, trials=trials))
-    start = time.process_time()
-    result = run_one(preset(method), 0, trials=trials, world=world)
-    return time.process_time() - start, world.seconds, sum(r.iterations for r in result.trials)
+    with _TrainingClock() as training:
+        start = time.process_time()
+        result = run_one(preset(method), 0, trials=trials, world=world)
+        seconds = time.process_time() - start
+    return {
+        "run": seconds,
+        "world": world.seconds,
+        "training": training.seconds,
+        "iterations": sum(r.iterations for r in result.trials),
+    }
 
 
 def main() -> None:
@@ -82,7 +114,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    worlds: dict[str, Callable[[str], tuple[float, float, int]]] = {
+    worlds: dict[str, Callable[[str], dict[str, float]]] = {
         "fruit shop": lambda m: _timed(m, "fruit-shop", args.trials),
         "DoorKey-5x5": lambda m: _timed(m, "minigrid:MiniGrid-DoorKey-5x5-v0", args.episodes),
     }
@@ -91,17 +123,30 @@ def main() -> None:
         f"{'world':<14} {'measured':<12} {'combined':>10} {'lifelong':>10} {'ratio':>7}"
         f" {'iterations (combined, lifelong)':>32}"
     )
+    parts = (
+        ("run", "whole run"),
+        ("agent", "agent alone"),
+        ("training", "  training"),
+        ("rest", "  the rest"),
+    )
     for name, run in worlds.items():
-        best = {m: {"run": float("inf"), "agent": float("inf")} for m in ("combined", "lifelong")}
+        best = {m: {part: float("inf") for part, _ in parts} for m in ("combined", "lifelong")}
         counts = {}
         for _ in range(args.repeats):
             for method, times in best.items():
-                seconds, in_world, iterations = run(method)
-                counts[method] = iterations
-                per = 1e3 / max(1, iterations)
-                times["run"] = min(times["run"], seconds * per)
-                times["agent"] = min(times["agent"], (seconds - in_world) * per)
-        for part, label in (("run", "whole run"), ("agent", "agent alone")):
+                got = run(method)
+                counts[method] = int(got["iterations"])
+                per = 1e3 / max(1.0, got["iterations"])
+                agent = got["run"] - got["world"]
+                measured = {
+                    "run": got["run"],
+                    "agent": agent,
+                    "training": got["training"],
+                    "rest": agent - got["training"],
+                }
+                for part, seconds in measured.items():  # each part's best run on its own
+                    times[part] = min(times[part], seconds * per)
+        for part, label in parts:
             a, b = best["combined"][part], best["lifelong"][part]
             its = f"{counts['combined']}, {counts['lifelong']}"
             print(f"{name:<14} {label:<12} {a:>10.3f} {b:>10.3f} {b / a:>7.2f} {its:>32}")
