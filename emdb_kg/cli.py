@@ -625,8 +625,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if getattr(args, "abandonable", False):
             return int(abandonable(lambda: args.handler(args)))
         return int(args.handler(args))
-    except EmdbError as exc:
-        print(f"emdb-kg: error: {exc}", file=sys.stderr)
+    except EmdbError as exc:  # one line, with the run it came from if a worker's
+        notes = getattr(exc, "__notes__", None) or []
+        where = f" ({'; '.join(notes)})" if notes else ""
+        print(f"emdb-kg: error: {exc}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("emdb-kg: interrupted", file=sys.stderr)

@@ -61,7 +61,7 @@ from emdb_kg.loop.world import World
 from emdb_kg.runs.checkpoint import checkpoint_folders
 from emdb_kg.runs.experiments import run_one, write_run
 from emdb_kg.runs.metering import Episode, Meter, MeteredWorld, RunSeries
-from emdb_kg.runs.pool import check_backend, run_tasks
+from emdb_kg.runs.pool import check_backend, naming_run, run_tasks
 from emdb_kg.runs.subgoals import discovered_goals, score_goals
 from emdb_kg.runs.worlds import import_modules, make_world
 
@@ -221,8 +221,9 @@ def _run_job(method: str, config: BenchmarkConfig, seed: int, out: str) -> RunSe
     import torch
 
     torch.set_num_threads(1)
-    run = _run_method(method, config, seed, Path(out), lambda _steps: None)
-    _write_episodes(run, Path(out) / "episodes" / f"{method}-seed{seed}.csv")
+    with naming_run(method, seed):
+        run = _run_method(method, config, seed, Path(out), lambda _steps: None)
+        _write_episodes(run, Path(out) / "episodes" / f"{method}-seed{seed}.csv")
     return run
 
 
@@ -298,7 +299,8 @@ def run_benchmark(
             for method, _, seed, _ in jobs:
                 bar.set_postfix_str(f"{method} seed {seed}")
                 before = bar.n
-                run = _run_method(method, config, seed, folder, bar.update)
+                with naming_run(method, seed):
+                    run = _run_method(method, config, seed, folder, bar.update)
                 bar.update(max(0, before + config.steps - bar.n))  # a run may stop short
                 series.append(run)
                 _write_episodes(run, folder / "episodes" / f"{method}-seed{seed}.csv")

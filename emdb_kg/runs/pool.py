@@ -7,14 +7,14 @@ changes nothing in its result; :func:`run_tasks` only decides where.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from contextlib import suppress
+from contextlib import contextmanager, suppress
 from typing import Any, TypeVar
 
 from emdb_kg.errors import ConfigError
 
-__all__ = ["BACKENDS", "check_backend", "run_tasks"]
+__all__ = ["BACKENDS", "check_backend", "naming_run", "run_tasks"]
 
 BACKENDS = ("process", "ray")
 
@@ -28,6 +28,17 @@ def check_backend(backend: str, address: str | None) -> None:
         raise ConfigError(f"unknown backend {backend!r}; choose {' or '.join(BACKENDS)}")
     if address is not None and backend != "ray":
         raise ConfigError(f"--address {address} is a Ray cluster's: add --backend ray")
+
+
+@contextmanager
+def naming_run(method: str, seed: int) -> Iterator[None]:
+    """An error raised inside says which run it came from (a note, which crosses the
+    process pool with it), since it reaches the command among many runs."""
+    try:
+        yield
+    except Exception as exc:
+        exc.add_note(f"in the run of {method}, seed {seed}")
+        raise
 
 
 def run_tasks(

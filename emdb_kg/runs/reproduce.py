@@ -37,7 +37,7 @@ from emdb_kg.errors import ConfigError
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.runs.experiments import run_one, write_run
 from emdb_kg.runs.ownership import RunLock, new_run_id, run_folder
-from emdb_kg.runs.pool import check_backend, run_tasks
+from emdb_kg.runs.pool import check_backend, naming_run, run_tasks
 
 __all__ = ["METHOD_ORDER", "RunSummary", "reproduce", "stable_trial", "summarise", "table2"]
 
@@ -70,7 +70,7 @@ def _run_task(method: str, index: int, seed: int, trials: int, out: str) -> RunS
 
     torch.set_num_threads(1)
     identity = new_run_id(method, seed)
-    with RunLock(run_folder(out, method, seed), identity) as lock:
+    with naming_run(method, seed), RunLock(run_folder(out, method, seed), identity) as lock:
         result = run_one(preset(method), seed, trials=trials, identity=identity)
         folder = write_run(result, lock.folder)
     return RunSummary(
