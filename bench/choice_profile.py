@@ -25,7 +25,8 @@ and why the right policy could lose there:
 
 With ``--winners N`` it also names, per step, the N commonest winners of the draws the
 right policy lost: the policy drawn and the goal of its most active C-Node (with that
-goal's depth below a mission), so a loss can be traced to the nodes that took it.
+goal's depth below a mission), so a loss can be traced to the nodes that took it; and,
+beside them, the goals through which the right policy itself was active in those draws.
 
 The goals read are those the method chooses by (``lifelong``'s valued activations; the
 paper's for the others). The probes read the bank without touching the agent's own
@@ -207,6 +208,7 @@ def profile(
             row["depths"].append((right, depth[0]))
         if winners and kind == "other policy" and reason == "lost the draw":
             row["winners"].append((right, _winner(agent, choice, labels)))
+            row["winners"].append((right, "(right) " + _winner(agent, right, labels)))
         return choice
 
     agent.select_policy = recording  # type: ignore[method-assign, unused-ignore]
@@ -312,8 +314,12 @@ def main() -> None:
                 f"{step:<14} {row['trials']:>6} {n:>10} {cells}\n{'':<32} {reasons or '-'}"
                 f"{mean_depth}"
             )
-            for winner, count in r["winners"][step].most_common(args.winners):
+            won = r["winners"][step]
+            right_via = Counter({k: v for k, v in won.items() if k.startswith("(right) ")})
+            for winner, count in (won - right_via).most_common(args.winners):
                 print(f"{'':<32} lost to {winner}: {100 * count / n:.1f}%")
+            for winner, count in right_via.most_common(args.winners):
+                print(f"{'':<32} while {winner[8:]}: {100 * count / n:.1f}%")
 
 
 if __name__ == "__main__":
