@@ -225,16 +225,19 @@ def test_ray_gives_a_tasks_error_in_one_line(
     tmp_path: Path, checkout_worlds: dict[str, str], capsys: pytest.CaptureFixture[str]
 ) -> None:
     """A run that fails in a Ray task (a world that is not registered) is one line and
-    exit 2, as in the process pool: the task's own error, not Ray's traceback of it."""
+    exit 2, as in the process pool: the task's own error, naming the run it came from
+    (either of the two, whichever Ray reports first), not Ray's traceback of it."""
     pytest.importorskip("ray")
     argv = ["benchmark", "--world", "no-such-world", "--runs", "2", "--steps", "50"]
     argv += ["--methods", "random", "--workers", "2", "--out", str(tmp_path)]
     assert main([*argv, "--backend", "ray"]) == 2
     err = capsys.readouterr().err
-    assert err.splitlines()[-1] == (
-        "emdb-kg: error: unknown world 'no-such-world'; registered worlds: "
-        + ", ".join(sorted(checkout_worlds))
-    )
+    known = ", ".join(sorted(checkout_worlds))
+    assert err.splitlines()[-1] in {
+        f"emdb-kg: error: unknown world 'no-such-world'; registered worlds: {known}"
+        f" (in the run of random, seed {seed})"
+        for seed in (0, 1)
+    }
     assert "Traceback" not in err and "ray::" not in err
 
 
