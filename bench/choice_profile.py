@@ -73,21 +73,28 @@ def _why_not(
         return "no C-Node", None
     thr = agent.config.activation_threshold
     classes = agent.bank.activations(agent.state)
-    fires = [c for c in mine if classes[view.pnode_class[view.cnode_pnode[c]]] > thr]
+    fires = [c for c in mine.tolist() if classes[view.pnode_class[view.cnode_pnode[c]]] > thr]
     if not fires:
         return "P-Node silent", None
     goals = agent.valued_goal_activations(classes)
     live = [c for c in fires if goals[view.cnode_goal[c]] > thr]
     if not live:
         return "goal dormant", None
-    best = max(
-        live,
-        key=lambda c: goals[view.cnode_goal[c]] * classes[view.pnode_class[view.cnode_pnode[c]]],
-    )
+    best = _most_active(agent, live, goals, classes)
     depth = (_depth(agent, int(view.cnode_goal[best])),)  # (None,): no link to a mission
     if acts[policy] <= agent.internal["novelty"].weight:
         return "weak", depth
     return "lost the draw", depth
+
+
+def _most_active(agent: Agent, cnodes: list[int], goals: np.ndarray, classes: np.ndarray) -> int:
+    """The C-Node of ``cnodes`` most active in this state: its goal's activation times its
+    P-Node's class."""
+    view = agent.view
+    return max(
+        cnodes,
+        key=lambda c: goals[view.cnode_goal[c]] * classes[view.pnode_class[view.cnode_pnode[c]]],
+    )
 
 
 def _winner(agent: Agent, policy: str, labels: dict[str, str]) -> str:
@@ -101,11 +108,7 @@ def _winner(agent: Agent, policy: str, labels: dict[str, str]) -> str:
         return f"{policy} (no C-Node)"
     classes = agent.bank.activations(agent.state)
     goals = agent.valued_goal_activations(classes)
-    best = max(
-        mine.tolist(),
-        key=lambda c: goals[view.cnode_goal[c]] * classes[view.pnode_class[view.cnode_pnode[c]]],
-    )
-    g = int(view.cnode_goal[best])
+    g = int(view.cnode_goal[_most_active(agent, mine.tolist(), goals, classes)])
     key = str(view.goals[g])
     if key not in labels:
         label = agent.ltm.graph.value(view.goals[g], RDFS.label)

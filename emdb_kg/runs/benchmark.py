@@ -299,11 +299,11 @@ def run_benchmark(
             for method, _, seed, _ in jobs:
                 bar.set_postfix_str(f"{method} seed {seed}")
                 before = bar.n
-                with naming_run(method, seed):
+                with naming_run(method, seed):  # as _run_job: the run and its episodes
                     run = _run_method(method, config, seed, folder, bar.update)
+                    _write_episodes(run, folder / "episodes" / f"{method}-seed{seed}.csv")
                 bar.update(max(0, before + config.steps - bar.n))  # a run may stop short
                 series.append(run)
-                _write_episodes(run, folder / "episodes" / f"{method}-seed{seed}.csv")
     order = {(m, s): i for i, (m, _, s, _) in enumerate(jobs)}
     series.sort(key=lambda r: order[(r.method, r.seed)])
     table = summarize(series, config, _build(config).policy_names)
