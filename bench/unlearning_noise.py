@@ -16,6 +16,15 @@ own (with the add-one rule). Per world, the passes the null expects (the sum of 
 rates) stand beside the passes observed: a world whose failures are what the null expects
 has not shown unlearning; a run with a small p-value has.
 
+A small p-value says the last window lies lower than a run without change would put it,
+not whether the run declines or only dips: runs whose episodes are correlated (a stretch
+of worse choices, then a recovery) fall beyond the null too. So each run's *trend* stands
+beside it: the least-squares slope of success over its second half, per 1,000 episodes,
+with the standard error that independent episodes would give it (correlated episodes
+widen it, so read it as a lower bound on the uncertainty). A run that unlearns declines
+over its second half; one that dips at its end while its trend stays near 0 has a late
+rate of the second half's, which its last window missed by chance or by a dip.
+
 Run: ``python bench/unlearning_noise.py FOLDER...`` with benchmark folders (a
 ``table.json`` and ``episodes/``) or reproductions (``METHOD/seed-N/trials.csv``).
 """
@@ -70,6 +79,22 @@ def window_tests(success: np.ndarray, steps: np.ndarray) -> dict[str, np.ndarray
     }
 
 
+def trend(success: np.ndarray) -> tuple[float, float]:
+    """The least-squares slope of success over the run's second half, per 1,000 episodes,
+    and its standard error under independent episodes (0, 0 for fewer than 3 episodes)."""
+    late = np.asarray(success, dtype=float)[success.size // 2 :]
+    n = late.size
+    if n < 3:
+        return 0.0, 0.0
+    x = np.arange(n, dtype=float) / 1000.0
+    x -= x.mean()
+    sxx = float(x @ x)
+    slope = float(x @ (late - late.mean())) / sxx
+    residual = late - late.mean() - slope * x
+    error = float(np.sqrt(float(residual @ residual) / (n - 2) / sxx))
+    return slope, error
+
+
 def null_of(run: Run, samples: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """The test over ``samples`` runs resampled from the run's second half."""
     n = run.success.size
@@ -84,8 +109,12 @@ def assess(run: Run, samples: int, rng: np.random.Generator) -> dict[str, float 
     null = null_of(run, samples, rng)
     deficit = own["best_success"] - own["last_success"]
     null_deficit = null["best_success"] - null["last_success"]
+    slope, error = trend(run.success)
     return {
         **own,
+        "late_success": float(run.success[run.success.size // 2 :].mean()),
+        "trend": slope,
+        "trend_error": error,
         "null_pass": float(null["passed"].mean()),
         "p_value": float((1 + np.count_nonzero(null_deficit >= deficit - 1e-12)) / (samples + 1)),
     }
@@ -144,9 +173,9 @@ def main() -> None:
         )
         print(
             "| run | last 100 success | best earlier | last steps | best steps | passes "
-            "| null pass rate | p-value |"
+            "| null pass rate | p-value | second half | trend / 1,000 episodes |"
         )
-        print("|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|---|")
         expected, observed = 0.0, 0
         for run in runs:
             got = assess(run, args.samples, rng)
@@ -156,7 +185,8 @@ def main() -> None:
                 f"| {run.name} | {got['last_success']:.2f} | {got['best_success']:.2f} "
                 f"| {got['last_steps']:.2f} | {got['best_steps']:.2f} "
                 f"| {'yes' if got['passed'] else 'no'} | {got['null_pass']:.2f} "
-                f"| {got['p_value']:.3f} |"
+                f"| {got['p_value']:.3f} | {got['late_success']:.3f} "
+                f"| {got['trend']:+.3f} ± {got['trend_error']:.3f} |"
             )
         print(
             f"\npasses: {observed}/{len(runs)} observed, {expected:.1f} expected of runs "

@@ -89,3 +89,19 @@ def test_a_perfect_run_always_passes_its_null() -> None:
     run = noise.Run("perfect", np.ones(400), np.full(400, 7.0))
     got = noise.assess(run, 200, np.random.default_rng(0))
     assert got["passed"] and got["null_pass"] == 1.0 and got["p_value"] == 1.0
+
+
+def test_the_trend_tells_a_decline_from_a_steady_run() -> None:
+    """A run whose success falls from 0.98 to 0.78 over its second half has a slope near
+    the fall's (-0.2 per its 1,000 late episodes), many standard errors below 0; a steady
+    run's slope lies within three of its standard errors of 0."""
+    rng = np.random.default_rng(1)
+    rate = np.concatenate([np.full(1000, 0.98), np.linspace(0.98, 0.78, 1000)])
+    falling = (rng.random(2000) < rate).astype(float)
+    slope, error = noise.trend(falling)
+    assert -0.3 < slope < -0.1
+    assert slope < -5 * error
+    steady = (rng.random(2000) < 0.95).astype(float)
+    slope, error = noise.trend(steady)
+    assert abs(slope) < 3 * error
+    assert noise.trend(np.ones(2)) == (0.0, 0.0)
