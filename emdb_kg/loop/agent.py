@@ -162,6 +162,8 @@ class Agent:
         self._cnodes = np.zeros(0)
         self._perceived = 0  # counts the states perceived, so each has its own key
         self._classes_key: tuple[int, int, bytes | None] | None = None
+        # the last forward: its (state, bank revision), its mask (None: every class), its result
+        self._evaluated: tuple[tuple[int, int], np.ndarray | None, np.ndarray] | None = None
         self._needed = np.zeros(0, dtype=bool)  # the classes the iteration reads
         # the last goal walk: its view, its inputs (drives' activations, floors), its result
         self._goals_view: MemoryView | None = None
@@ -315,15 +317,31 @@ class Agent:
     def class_activations(self, needed: np.ndarray | None = None) -> np.ndarray:
         """Every class's activation in the current state (with a (K,) mask ``needed``,
         those classes', the others read 0): one batched forward, and none while neither
-        the state, nor any class, nor the mask changed since the last one."""
+        the state, nor any class changed since the last one, nor the mask asks for a
+        class that one did not evaluate."""
         mask = None if needed is None else needed.tobytes()
         key = (self._perceived, self.bank.revision, mask)
-        if key != self._classes_key:
-            if len(self.bank):
-                self._classes = self.bank.activations(self.state, needed)
-            else:
-                self._classes = np.zeros(0)
-            self._classes_key = key
+        if key == self._classes_key:
+            return self._classes
+        evaluated = self._evaluated
+        if (
+            needed is not None
+            and evaluated is not None
+            and evaluated[0] == key[:2]
+            and len(evaluated[2]) == len(needed)
+            and (evaluated[1] is None or not (needed & ~evaluated[1]).any())
+        ):
+            # a narrower mask than a forward of this state and bank had: a class's value is
+            # the same bits whichever others are evaluated, so that forward's, the others 0
+            classes = evaluated[2].copy()
+            classes[~needed] = 0.0
+            self._classes = classes
+        elif len(self.bank):
+            self._classes = self.bank.activations(self.state, needed)
+            self._evaluated = (key[:2], None if needed is None else needed.copy(), self._classes)
+        else:
+            self._classes = np.zeros(0)
+        self._classes_key = key
         return self._classes
 
     def _needed_classes(self, goals: np.ndarray) -> np.ndarray:
