@@ -390,7 +390,7 @@ class Agent:
     def _walk(
         self,
         floors: dict[int, float],
-        gates: np.ndarray | None = None,
+        gates: tuple[bool, ...] | None = None,
         factors: list[list[float]] | None = None,
         handoffs: list[list[tuple[int, float]]] | None = None,
     ) -> np.ndarray:
@@ -415,11 +415,7 @@ class Agent:
         for g, drive in view.drive_goals:
             if drive in self.drives:
                 start[g] = self.drives[drive].activation
-        if gates is None:
-            order = view.order
-        else:
-            open_ = gates.tolist()
-            order = [g for g in view.order if open_[g]]
+        order = view.order if gates is None else [g for g in view.order if gates[g]]
         acts = [0.0] * n
         graph = [0.0] * n
         own: list[bool] | None = None
@@ -509,7 +505,7 @@ class Agent:
         key = (
             tuple((m, d.activation) for m, d in self.drives.items()),
             floors,
-            gates.tobytes(),
+            gates,
             values.version,
         )
         if view is self._valued_view and key == self._valued_key:

@@ -349,7 +349,7 @@ class GoalValues:
         self._factors: tuple[tuple[int, int], list[list[float]]] | None = None
         self._handoff_edges: tuple[tuple[int, int], list[list[tuple[int, float]]]] | None = None
         self._scales: tuple[tuple[int, int], list[float]] | None = None
-        self._open: tuple[_Layout, int, np.ndarray] | None = None
+        self._open: tuple[_Layout, int, tuple[bool, ...]] | None = None
         """The goals not retired, for a layout and version (:meth:`_open_goals`)."""
         self._link_values = np.zeros(0)
         self._goal_values = np.zeros(0)
@@ -484,34 +484,42 @@ class GoalValues:
         self._handoff_edges = ((id(layout), self.version), edges)
         return edges
 
-    def gates(self, agent: Agent, classes: np.ndarray) -> np.ndarray:
-        """(G,) bool: the goals that may take activation now (not retired, not satisfied).
+    def gates(self, agent: Agent, classes: np.ndarray) -> tuple[bool, ...]:
+        """Per goal, whether it may take activation now (not retired, not satisfied).
 
         ``classes``: the classes' activations in the current state (those of the
-        top-down goals' P-Nodes at least)."""
+        top-down goals' P-Nodes at least). A tuple of Python bools, since the walk reads
+        it goal by goal and keys its result by it, once an iteration."""
         layout = self.layout(agent)
-        open_ = self._open_goals(layout).copy()
-        if self.config.satisfied and open_.size:
-            if layout.effect_goal.size:
-                present = layout.rule.present_all(agent.state[layout.effect_dim])
-                open_[layout.effect_goal[present]] = False
-            if layout.topdown_goal.size:
-                delta = layout.topdown_delta
-                risen = classes[layout.topdown_class] >= 1.0 - delta
-                open_[layout.topdown_goal[risen]] = False
-        return open_
+        open_ = self._open_goals(layout)
+        if not self.config.satisfied or not open_:
+            return open_
+        closed: list[int] = []
+        if layout.effect_goal.size:
+            present = layout.rule.present_all(agent.state[layout.effect_dim])
+            closed += layout.effect_goal[present].tolist()
+        if layout.topdown_goal.size:
+            risen = classes[layout.topdown_class] >= 1.0 - layout.topdown_delta
+            closed += layout.topdown_goal[risen].tolist()
+        if not closed:
+            return open_
+        gates = list(open_)
+        for g in closed:
+            gates[g] = False
+        return tuple(gates)
 
-    def _open_goals(self, layout: _Layout) -> np.ndarray:
-        """(G,) bool: the goals not retired (a mission goal never is), kept per layout and
-        version (a retirement changes the version)."""
+    def _open_goals(self, layout: _Layout) -> tuple[bool, ...]:
+        """Per goal, whether it is not retired (a mission goal never is), kept per layout
+        and version (a retirement changes the version)."""
         kept = self._open
         if kept is not None and kept[0] is layout and kept[1] == self.version:
             return kept[2]
         open_ = np.ones(len(layout.view.goals), dtype=bool)
         if self.config.links:
             open_ &= ~self.goals.retired[layout.goal_rows] | layout.mission_goal
-        self._open = (layout, self.version, open_)
-        return open_
+        gates = tuple(open_.tolist())
+        self._open = (layout, self.version, gates)
+        return gates
 
     def needed_classes(self, agent: Agent) -> np.ndarray:
         """The classes the gates read (the top-down goals' P-Nodes' classes)."""
