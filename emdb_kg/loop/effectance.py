@@ -77,6 +77,14 @@ class EffectRule:
             return np.abs(rise - self.jump) <= _RELATIVE * np.maximum(np.abs(rise), abs(self.jump))
         return np.abs(rise - self.jump) <= self.tolerance
 
+    def jumped_value(self, before: float, after: float) -> bool:
+        """:meth:`jumped` of one value as Python floats: for float64 values the same
+        doubles and the same test, without numpy's cost per call."""
+        rise = after - before
+        if self.tolerance is None:
+            return abs(rise - self.jump) <= _RELATIVE * max(abs(rise), abs(self.jump))
+        return abs(rise - self.jump) <= self.tolerance
+
 
 @dataclass
 class EffectDetector:

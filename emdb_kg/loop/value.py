@@ -663,17 +663,17 @@ class GoalValues:
         layout = self.layout(agent)
         reached = _reached(agent, layout, step)
         missions = [m for m, rewarded in step.drive_rewards.items() if rewarded]
-        self.reached(reached.tolist(), missions)
+        self.reached(reached, missions)
         self._observe_handoffs(layout, reached)
 
-    def _observe_handoffs(self, layout: _Layout, reached: np.ndarray) -> None:
+    def _observe_handoffs(self, layout: _Layout, reached: list[int]) -> None:
         """A mission this step reached takes over every effect goal's reach still waiting
         (made at an earlier step of the trial, not followed by another reach of the goal);
         then every effect goal this step reached counts the reach and waits (a reach it made
         before and that still waits is not handed over)."""
         keys = layout.goal_keys
         if self._waiting:
-            missions = [keys[g] for g in reached.tolist() if layout.mission_goal[g]]
+            missions = [keys[g] for g in reached if layout.mission_goal[g]]
             if missions:
                 for key in sorted(self._waiting):
                     counts = self._handoffs.setdefault(key, {})
@@ -681,11 +681,11 @@ class GoalValues:
                         if other != key:
                             counts[other] = counts.get(other, 0.0) + 1.0
                 self._waiting = set()
-        hit = reached[layout.is_effect[reached]]
-        for g in hit.tolist():
-            key = keys[g]
-            self._reaches[key] = self._reaches.get(key, 0.0) + 1.0
-            self._waiting.add(key)
+        for g in reached:
+            if layout.is_effect[g]:
+                key = keys[g]
+                self._reaches[key] = self._reaches.get(key, 0.0) + 1.0
+                self._waiting.add(key)
 
     def reached(self, goals: list[int], missions: list[str]) -> None:
         """One more step of the trial, which rewarded ``goals`` (positions in the current
@@ -889,20 +889,31 @@ class GoalValues:
         self._layout = None
 
 
-def _reached(agent: Agent, layout: _Layout, step: Step) -> np.ndarray:
-    """The positions of the goals the step rewarded, by the rule of each goal's kind."""
+def _reached(agent: Agent, layout: _Layout, step: Step) -> list[int]:
+    """The positions of the goals the step rewarded, by the rule of each goal's kind,
+    ascending (a handful of goals a step: Python lists, not numpy masks)."""
     view = layout.view
-    hit = np.zeros(len(view.goals), dtype=bool)
-    for g, drive in view.drive_goals:  # a few mission goals, not every goal
-        if step.drive_rewards.get(drive, False):
-            hit[g] = True
-    if layout.effect_goal.size:
-        before, after = step.before[layout.effect_dim], step.after[layout.effect_dim]
-        rule = layout.rule
-        present = rule.present_all(before)
-        hit[layout.effect_goal] |= ~present & rule.jumped(before, after)
+    hit = [g for g, drive in view.drive_goals if step.drive_rewards.get(drive, False)]
+    if view.effect_goals:
+        hit += _effects_reached(layout.rule, view.effect_goals, step.before, step.after)
     if layout.topdown_goal.size:
         k = layout.topdown_class
         rise = step.classes_after[k] - step.classes_before[k]
-        hit[layout.topdown_goal] |= rise > layout.topdown_delta
-    return hit.nonzero()[0]
+        hit += layout.topdown_goal[rise > layout.topdown_delta].tolist()
+    return sorted(set(hit))
+
+
+def _effects_reached(
+    rule: EffectRule, effects: list[tuple[int, int]], before: np.ndarray, after: np.ndarray
+) -> list[int]:
+    """The effect goals of ``effects`` ((goal, dimension) pairs) whose effect the step from
+    ``before`` to ``after`` brought about: absent before, and jumped."""
+    if before.dtype == np.float64 and after.dtype == np.float64:  # Python floats: same doubles
+        was, now = before.tolist(), after.tolist()
+        return [
+            g for g, d in effects if not rule.present(was[d]) and rule.jumped_value(was[d], now[d])
+        ]
+    dims = [d for _, d in effects]
+    was_a, now_a = before[dims], after[dims]
+    came = ~rule.present_all(was_a) & rule.jumped(was_a, now_a)
+    return [g for (g, _), c in zip(effects, came.tolist(), strict=True) if c]
