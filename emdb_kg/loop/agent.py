@@ -454,8 +454,12 @@ class Agent:
         """Per goal, its upstream links as (goal, weight) and its measured links likewise,
         the weight multiplied out (attenuation x factor, attenuation x share); kept while
         the view and the factors' and measured links' lists are the same objects (the
-        value module keeps them per version)."""
+        value module keeps them per version). The paper's walk, with neither, reads the
+        view's links as they are, and leaves the kept ones to the valued walk that comes
+        after it."""
         view = self.view
+        if factors is None and handoffs is None:
+            return view.goal_parents, None
         kept = self._walk_weights
         if kept is not None and kept[0] is view and kept[1] is factors and kept[2] is handoffs:
             return kept[3], kept[4]
