@@ -117,6 +117,7 @@ none of its old links until they prove themselves in the new task.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -212,19 +213,20 @@ def link_value(
 
 
 def clearly_best(
-    mean: np.ndarray, error: np.ndarray, policies: np.ndarray, margin: float
+    mean: Sequence[float], error: Sequence[float], policies: Sequence[int], margin: float
 ) -> int | None:
-    """The position of the return that is clearly the best, if one is: the highest mean,
-    whose lower bound (``margin`` standard errors under it) is above the upper bound of
-    every return of another policy; None if there is none, or no other policy."""
-    if not mean.size:
+    """The position of the return that is clearly the best, if one is: the highest mean
+    (the first, if tied), whose lower bound (``margin`` standard errors under it) is above
+    the upper bound of every return of another policy; None if there is none, or no
+    other policy. (A handful of returns at a time: Python floats, not numpy.)"""
+    if not len(mean):
         return None
-    best = int(np.argmax(mean))
-    rivals = policies != policies[best]
-    if not rivals.any():
+    best = max(range(len(mean)), key=mean.__getitem__)
+    rivals = [i for i in range(len(mean)) if policies[i] != policies[best]]
+    if not rivals:
         return None
     low = mean[best] - margin * error[best]
-    return best if bool(np.all(low > (mean + margin * error)[rivals])) else None
+    return best if all(low > mean[i] + margin * error[i] for i in rivals) else None
 
 
 def _explores(agent: Agent, confidence: float) -> bool:
@@ -305,8 +307,8 @@ class _Layout:
     """... and their P-Nodes' classes."""
     cnode_class: np.ndarray
     """Every C-Node's P-Node's class."""
-    mission_cnode: np.ndarray
-    """(C,) bool: the C-Nodes of mission goals."""
+    mission_cnodes: list[tuple[int, int, int]]
+    """(C-Node, its goal, its P-Node's class) of every C-Node of a mission goal."""
     effect_goal: np.ndarray
     effect_dim: np.ndarray
     is_effect: np.ndarray
@@ -395,7 +397,6 @@ class GoalValues:
         topdown = np.array([p is not None for p in view.goal_derived], dtype=bool)
         effect = [(g, d) for g, d in view.effect_goals]
         missions = np.array([d is not None for d in view.goal_drive], dtype=bool)
-        mission = missions[view.cnode_goal] if view.cnodes else np.zeros(0, dtype=bool)
         cnode_class = view.pnode_class[view.cnode_pnode] if view.cnodes else np.zeros(0, np.int64)
         old = self._layout
         layout = _Layout(
@@ -408,7 +409,13 @@ class GoalValues:
             topdown_goal=np.flatnonzero(topdown),
             topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
             cnode_class=cnode_class,
-            mission_cnode=mission,
+            mission_cnodes=[
+                (c, g, k)
+                for c, (g, k) in enumerate(
+                    zip(view.cnode_goal.tolist(), cnode_class.tolist(), strict=True)
+                )
+                if missions[g]
+            ],
             effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
             effect_dim=np.array([d for _, d in effect], dtype=np.int64),
             is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
@@ -556,13 +563,15 @@ class GoalValues:
             return None
         layout = self.layout(agent)
         thr = agent.config.activation_threshold
-        mission = layout.mission_cnode & (goals[view.cnode_goal] > thr)
-        if not mission.any():
+        cover = self.config.cover_threshold
+        # most iterations end here: no mission goal active, or none of its C-Nodes covering
+        # (a few numpy scalars compared, as the arrays' elements would be)
+        active = [(c, k) for c, g, k in layout.mission_cnodes if goals[g] > thr]
+        if not any(classes[k] > cover for _, k in active):
             return None
-        pnode_act = classes[layout.cnode_class]
-        covering = mission & (pnode_act > self.config.cover_threshold)
-        if not covering.any():
-            return None
+        mission = np.zeros(len(view.cnodes), dtype=bool)
+        mission[[c for c, _ in active]] = True
+        covering = mission & (classes[layout.cnode_class] > cover)
         confidence = agent.bank.confidence()[layout.cnode_class]
         if _explores(agent, float(np.max(np.where(covering, confidence, 0.0)))):
             return None
@@ -591,11 +600,12 @@ class GoalValues:
         ]
         if len(known) < 2:
             return None
-        runs = np.array([got[0] for _, got in known])
-        mean = np.array([got[1] for _, got in known]) / runs
-        square = np.array([got[2] for _, got in known]) / runs
-        error = np.sqrt(np.maximum(0.0, square - mean * mean) / runs)
-        policies = np.array([int(view.cnode_policy[c]) for c, _ in known])
+        mean = [got[1] / got[0] for _, got in known]
+        error = [
+            math.sqrt(max(0.0, got[2] / got[0] - m * m) / got[0])
+            for (_, got), m in zip(known, mean, strict=True)
+        ]
+        policies = [int(view.cnode_policy[c]) for c, _ in known]
         best = clearly_best(mean, error, policies, self.config.return_margin)
         if best is None:
             return None
