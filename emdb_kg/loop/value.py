@@ -317,7 +317,7 @@ class _Layout:
     """Every goal's IRI as a string, the key of its evidence."""
     cnode_keys: list[str]
     """Every C-Node's IRI as a string, the key of its return ..."""
-    policy_cnodes: list[np.ndarray]
+    policy_cnodes: list[list[int]]
     """... and, per world policy, the positions of its C-Nodes (ascending)."""
     rule: EffectRule
     """The agent's effect rule and ..."""
@@ -422,7 +422,7 @@ class GoalValues:
             goal_keys=goal_keys,
             cnode_keys=[str(c) for c in view.cnodes],
             policy_cnodes=[
-                np.flatnonzero(view.cnode_policy == p) if view.cnodes else np.zeros(0, np.int64)
+                np.flatnonzero(view.cnode_policy == p).tolist() if view.cnodes else []
                 for p in range(len(agent.domain))
             ],
             rule=agent.effect_rule,
@@ -634,12 +634,13 @@ class GoalValues:
             layout = self.layout(agent)
             keys = layout.cnode_keys
             mine = layout.policy_cnodes[policy]
-            if mine.size and mine[-1] >= before.size:
+            if mine and mine[-1] >= before.size:
                 # the C-Nodes the step made itself are not among those it chose from
-                mine = mine[mine < before.size]
-            if mine.size:
-                c = int(mine[before[mine].argmax()])
-                if before[c] > agent.config.activation_threshold:
+                mine = [c for c in mine if c < before.size]
+            if mine:
+                acts = before.tolist()
+                c = max(mine, key=acts.__getitem__)  # the first of the most active, as argmax
+                if acts[c] > agent.config.activation_threshold:
                     self._running.append((keys[c], self._return_step))
         if any(step.drive_rewards.values()):
             gamma = self.config.return_discount
