@@ -357,7 +357,7 @@ class Agent:
         view = self.view
         needed = np.zeros(len(self.bank), dtype=bool)
         if view.cnodes:
-            needed[view.pnode_class[view.cnode_pnode[goals[view.cnode_goal] > 0.0]]] = True
+            needed[view.cnode_class[goals[view.cnode_goal] > 0.0]] = True
         needed[view.goal_class[goals > self.config.activation_threshold]] = True
         return needed
 
@@ -522,7 +522,7 @@ class Agent:
         view = self.view
         if not view.cnodes:
             return np.zeros(0)
-        return goals[view.cnode_goal] * classes[view.pnode_class[view.cnode_pnode]]
+        return goals[view.cnode_goal] * classes[view.cnode_class]
 
     def policy_activations(self) -> dict[str, float]:
         """The activation of every available policy in the current state."""

@@ -67,6 +67,8 @@ class MemoryView:
     cnode_goal: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     cnode_pnode: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     cnode_policy: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    cnode_class: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Every C-Node's P-Node's class (``pnode_class[cnode_pnode]``, read every iteration)."""
     goal_pos: dict[URIRef, int] = field(default_factory=dict)
     pnode_pos: dict[URIRef, int] = field(default_factory=dict)
 
@@ -134,6 +136,7 @@ def compile_memory(ltm: LongTermMemory, policies: list[str]) -> MemoryView:
     view.cnode_policy = np.array(
         [policy_pos[local_name(r["policy"])] for r in cnode_rows], np.int64
     )
+    view.cnode_class = view.pnode_class[view.cnode_pnode]
     view.pnode_goal = np.full(len(view.pnodes), -1, np.int64)
     view.pnode_goal[view.cnode_pnode] = view.cnode_goal
     view.pnode_linked = np.zeros(len(view.pnodes), bool)

@@ -143,6 +143,9 @@ class ExternalEffectance(InternalPolicy):
 
     def rewarded(self, dimension: int, before: np.ndarray, after: np.ndarray) -> bool:
         """An effect goal's reward: its value jumped from below its top."""
+        if before.dtype == np.float64 and after.dtype == np.float64:  # Python floats: same doubles
+            was_f, now_f = float(before[dimension]), float(after[dimension])
+            return not self.rule.present(was_f) and self.rule.jumped_value(was_f, now_f)
         was, now = before[dimension : dimension + 1], after[dimension : dimension + 1]
         return not self.rule.present(float(was[0])) and bool(self.rule.jumped(was, now)[0])
 

@@ -397,7 +397,7 @@ class GoalValues:
         topdown = np.array([p is not None for p in view.goal_derived], dtype=bool)
         effect = [(g, d) for g, d in view.effect_goals]
         missions = np.array([d is not None for d in view.goal_drive], dtype=bool)
-        cnode_class = view.pnode_class[view.cnode_pnode] if view.cnodes else np.zeros(0, np.int64)
+        cnode_class = view.cnode_class
         old = self._layout
         layout = _Layout(
             view=view,
