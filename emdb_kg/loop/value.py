@@ -301,18 +301,16 @@ class _Layout:
     link_rows: np.ndarray
     goal_rows: np.ndarray
     mission_goal: np.ndarray
-    topdown_goal: np.ndarray
-    """The positions of the goals rewarded by their P-Node's rise ..."""
     topdown_class: np.ndarray
-    """... and their P-Nodes' classes."""
+    """The classes of the P-Nodes of the goals rewarded by their P-Node's rise ..."""
+    topdown: list[tuple[int, int]]
+    """... and (goal, class) of each of these goals."""
     cnode_class: np.ndarray
     """Every C-Node's P-Node's class."""
     mission_cnodes: list[tuple[int, int, int]]
     """(C-Node, its goal, its P-Node's class) of every C-Node of a mission goal."""
-    effect_goal: np.ndarray
-    effect_dim: np.ndarray
     is_effect: np.ndarray
-    """(G,) bool: ``effect_goal`` as a mask."""
+    """(G,) bool: the environment-effect goals."""
     goal_keys: list[str]
     """Every goal's IRI as a string, the key of its evidence."""
     cnode_keys: list[str]
@@ -406,8 +404,8 @@ class GoalValues:
             link_rows=self.links.positions(link_keys, self._carried_prior),
             goal_rows=self.goals.positions(goal_keys, self._carried_prior),
             mission_goal=missions,
-            topdown_goal=np.flatnonzero(topdown),
             topdown_class=view.goal_class[topdown] if len(view.goals) else np.zeros(0, np.int64),
+            topdown=[(g, int(view.goal_class[g])) for g in np.flatnonzero(topdown).tolist()],
             cnode_class=cnode_class,
             mission_cnodes=[
                 (c, g, k)
@@ -416,8 +414,6 @@ class GoalValues:
                 )
                 if missions[g]
             ],
-            effect_goal=np.array([g for g, _ in effect], dtype=np.int64),
-            effect_dim=np.array([d for _, d in effect], dtype=np.int64),
             is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
             goal_keys=goal_keys,
             cnode_keys=[str(c) for c in view.cnodes],
@@ -501,13 +497,11 @@ class GoalValues:
         open_ = self._open_goals(layout)
         if not self.config.satisfied or not open_:
             return open_
-        closed: list[int] = []
-        if layout.effect_goal.size:
-            present = layout.rule.present_all(agent.state[layout.effect_dim])
-            closed += layout.effect_goal[present].tolist()
-        if layout.topdown_goal.size:
-            risen = classes[layout.topdown_class] >= 1.0 - layout.topdown_delta
-            closed += layout.topdown_goal[risen].tolist()
+        # a few goals: numpy scalars compared one by one, as the arrays' elements would be
+        state, rule = agent.state, layout.rule
+        closed = [g for g, d in layout.view.effect_goals if rule.present(state[d])]
+        top = 1.0 - layout.topdown_delta
+        closed += [g for g, k in layout.topdown if classes[k] >= top]
         if not closed:
             return open_
         gates = list(open_)
@@ -907,10 +901,8 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> list[int]:
     hit = [g for g, drive in view.drive_goals if step.drive_rewards.get(drive, False)]
     if view.effect_goals:
         hit += _effects_reached(layout.rule, view.effect_goals, step.before, step.after)
-    if layout.topdown_goal.size:
-        k = layout.topdown_class
-        rise = step.classes_after[k] - step.classes_before[k]
-        hit += layout.topdown_goal[rise > layout.topdown_delta].tolist()
+    after, before, delta = step.classes_after, step.classes_before, layout.topdown_delta
+    hit += [g for g, k in layout.topdown if after[k] - before[k] > delta]  # numpy scalars
     return sorted(set(hit))
 
 
