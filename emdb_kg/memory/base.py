@@ -15,7 +15,7 @@ import re
 import urllib.error
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from typing import Self
+from typing import Any, Self
 
 import pyoxigraph as ox
 from oxrdflib import OxigraphStore
@@ -133,6 +133,8 @@ class MemoryBase:
         self.version = 0
         self.structure_version = 0
         self._prepared: dict[str, Query] = {}  # parsed once for rdflib's own engine
+        self._answer_terms: dict[Any, Node] = {}
+        """The rdflib term of each pyoxigraph term that answers have held (see ``_select``)."""
         name = URIRef(str(self.ns if graph is None else memory_namespace(graph)))
         self._graph = opener(
             StoreOptions(

@@ -32,6 +32,8 @@ _EMDB_TERMS = f"""SELECT DISTINCT ?term WHERE {{
   FILTER(isIRI(?term) && STRSTARTS(STR(?term), "{EMDB_IRI}"))
 }}"""
 """The e-MDB IRIs a memory uses as predicates or classes (each must be in the ontology)."""
+_KEPT_TERMS = 100_000
+"""The converted answer terms a memory keeps at most (then it starts again)."""
 
 
 @dataclass(frozen=True)
@@ -165,7 +167,12 @@ class QueryMethods(MemoryBase):
             for t in answer:
                 triples.add(tuple(from_ox(x, plain_strings=False) for x in t))  # type: ignore[arg-type]
             return QueryResult(("subject", "predicate", "object"), [tuple(t) for t in triples])
-        terms: dict[Any, Node] = {}
+        # the view's queries return the same nodes and small literals over and over (every
+        # compile of the memory reads them all): each term is converted once, for as long
+        # as the memory keeps no more than _KEPT_TERMS of them
+        terms = self._answer_terms
+        if len(terms) > _KEPT_TERMS:
+            terms.clear()
 
         def term(value: Any) -> Node | None:
             if value is None:
