@@ -312,7 +312,9 @@ class _Layout:
     is_effect: np.ndarray
     """(G,) bool: the environment-effect goals."""
     goal_keys: list[str]
-    """Every goal's IRI as a string, the key of its evidence."""
+    """Every goal's IRI as a string, the key of its evidence ..."""
+    goal_index: dict[str, int]
+    """... and each key's position (``view.goal_pos`` without making an IRI of it)."""
     cnode_keys: list[str]
     """Every C-Node's IRI as a string, the key of its return ..."""
     policy_cnodes: list[list[int]]
@@ -416,6 +418,7 @@ class GoalValues:
             ],
             is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
             goal_keys=goal_keys,
+            goal_index={k: g for g, k in enumerate(goal_keys)},
             cnode_keys=[str(c) for c in view.cnodes],
             policy_cnodes=[
                 np.flatnonzero(view.cnode_policy == p).tolist() if view.cnodes else []
@@ -426,9 +429,9 @@ class GoalValues:
         )
         if old is not None:  # this trial's reaches move to the new positions
             moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
-            self._first = {view.goal_pos[URIRef(k)]: s for k, s in moved.items()}
+            self._first = {layout.goal_index[k]: s for k, s in moved.items()}
             moved = {str(old.view.goals[g]): s for g, s in self._last.items()}
-            self._last = {view.goal_pos[URIRef(k)]: s for k, s in moved.items()}
+            self._last = {layout.goal_index[k]: s for k, s in moved.items()}
         self._layout = layout
         self._refresh_values()
         return layout
@@ -473,15 +476,15 @@ class GoalValues:
             self.version,
         ):
             return self._handoff_edges[1]
-        view = layout.view
-        edges: list[list[tuple[int, float]]] = [[] for _ in view.goals]
+        index = layout.goal_index
+        edges: list[list[tuple[int, float]]] = [[] for _ in layout.view.goals]
         for key, counts in self._handoffs.items():
-            g = view.goal_pos.get(URIRef(key))
+            g = index.get(key)
             if g is None:
                 continue
             reaches = self._reaches.get(key, 0.0) + self.config.prior_trials
             for other, m in sorted(counts.items()):
-                h = view.goal_pos.get(URIRef(other))
+                h = index.get(other)
                 if h is not None and m > 0.0:
                     edges[g].append((h, m / reaches))
         self._handoff_edges = ((id(layout), self.version), edges)
@@ -538,11 +541,11 @@ class GoalValues:
         layout = self.layout(agent)
         if self._scales is not None and self._scales[0] == (id(layout), self.version):
             return self._scales[1]
-        goals = layout.view.goals
+        keys = layout.goal_keys
         if self.config.fade:
-            scales = [self._fade.get(str(goal), 1.0) for goal in goals]
+            scales = [self._fade.get(key, 1.0) for key in keys]
         else:
-            scales = [1.0] * len(goals)
+            scales = [1.0] * len(keys)
         self._scales = ((id(layout), self.version), scales)
         return scales
 
