@@ -395,7 +395,8 @@ class GoalValues:
         ]
         goal_keys = [str(g) for g in view.goals]
         topdown = np.array([p is not None for p in view.goal_derived], dtype=bool)
-        effect = [(g, d) for g, d in view.effect_goals]
+        is_effect = np.zeros(len(view.goals), dtype=bool)
+        is_effect[[g for g, _ in view.effect_goals]] = True
         missions = np.array([d is not None for d in view.goal_drive], dtype=bool)
         cnode_class = view.cnode_class
         old = self._layout
@@ -416,7 +417,7 @@ class GoalValues:
                 )
                 if missions[g]
             ],
-            is_effect=np.isin(np.arange(len(view.goals)), [g for g, _ in effect]),
+            is_effect=is_effect,
             goal_keys=goal_keys,
             goal_index={k: g for g, k in enumerate(goal_keys)},
             cnode_keys=[str(c) for c in view.cnodes],
@@ -657,7 +658,10 @@ class GoalValues:
         self._running = []
         self._return_step = 0
         decay = self.config.decay
-        self._returns = {k: [x * decay for x in got] for k, got in self._returns.items()}
+        for got in self._returns.values():  # in place: nothing else holds these lists
+            got[0] *= decay
+            got[1] *= decay
+            got[2] *= decay
 
     # ------------------------------------------------------------ evidence
 
