@@ -110,10 +110,13 @@ class MethodConfig:
 
     # --- learning
     explain_every_reward: bool = False
-    """Give every goal the step rewarded a C-Node of the executed policy when it has none,
-    even where another goal's C-Node took the step's point (the paper makes a node only for
-    a reward no C-Node explained, so a goal whose reward comes with another's never gets a
-    C-Node of that policy; ``lifelong``'s ``explain``)."""
+    """Explain every goal a step rewarded: the step's point goes to the most active C-Node
+    of the executed policy of the most active rewarded goal, and a rewarded goal without a
+    C-Node of that policy gets one, even where another goal's C-Node took the point (the
+    paper gives the point to the most active rewarded C-Node and makes a node only for a
+    reward no C-Node explained, so a goal whose reward comes with another's never gets a
+    C-Node of that policy, or never teaches it the states the other's covers;
+    ``lifelong``'s ``explain``)."""
 
     # --- trials
     iterations_per_trial: int | None = None
@@ -170,7 +173,8 @@ VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
 LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain")
 """Every mechanism ``lifelong`` adds to ``combined``: the value switches, ``chains``
 (top-down discovery's chains of any depth; ``combined`` keeps the paper's depth 1) and
-``explain`` (a C-Node for every rewarded goal the executed policy has none for)."""
+``explain`` (every rewarded goal explained: the point to the most active rewarded goal's
+C-Node, a C-Node for a rewarded goal the executed policy has none for)."""
 
 
 def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
@@ -206,8 +210,8 @@ METHODS: dict[str, MethodConfig] = {
 }
 """The paper's three methods, and ``lifelong``: ``combined`` with every mechanism of
 :mod:`emdb_kg.loop.value`, top-down chains of any depth (``chains``: the returns choose
-among the deeper goals' C-Nodes) and a C-Node for every rewarded goal left without one
-(``explain``), one setting for every world."""
+among the deeper goals' C-Nodes) and every rewarded goal explained by a C-Node of the
+executed policy (``explain``), one setting for every world."""
 
 PAPER_METHODS = ("baseline", "top-down", "combined")
 """The paper's methods, whose recorded series never move."""

@@ -7,6 +7,8 @@ module step by step, so that each rule is checked on the histories that define i
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -488,3 +490,59 @@ def test_explain_gives_the_first_rewarded_goal_without_a_cnode_one(
     point_taken = any(has and hit for has, hit in goals)
     expected = lacking[:1] if explain or not point_taken else []
     assert new == [(g, policy) for g in expected]
+
+
+@given(
+    st.lists(st.tuples(st.integers(1, 2), st.booleans()), min_size=1, max_size=4),
+    st.booleans(),
+    st.randoms(use_true_random=False),
+)
+@settings(max_examples=40, deadline=None)
+def test_explain_gives_the_point_to_the_most_active_rewarded_goals_cnode(
+    goals: list[tuple[int, bool]], explain: bool, random: Any
+) -> None:
+    """A step that rewarded several goals, each with one or two C-Nodes of the executed
+    policy, at random activations: the paper's rule gives the step's one point to the most
+    active C-Node whose goal was rewarded; ``explain_every_reward`` gives it to the most
+    active C-Node of the most active rewarded goal (so a goal nearer the mission learns the
+    states where a co-rewarded goal's C-Node is the more active). One point either way."""
+    agent = fruit_shop_agent(preset("combined").replace(explain_every_reward=explain))
+    policy = agent.domain[0]
+    state = np.zeros_like(agent.state)
+    made = [
+        agent.new_goal(f"goal {i}", origin="environment-effect", own_class=True)
+        for i in range(len(goals))
+    ]
+    for goal, (cnodes, _) in zip(made, goals, strict=True):
+        for _ in range(cnodes):
+            agent.new_pnode_and_cnode(goal, policy, state)
+    agent.refresh_view()
+    view = agent.view
+    rewarded = [view.goal_pos[g] for g, (_, hit) in zip(made, goals, strict=True) if hit]
+    goal_acts = [0.2 + 0.8 * random.random() for _ in view.goals]
+    cnode_acts = [random.random() for _ in view.cnodes]
+    step = Step(
+        before=state,
+        classes_before=np.zeros(len(agent.bank)),
+        goals_before=np.array(goal_acts),
+        cnodes_before=np.array(cnode_acts),
+        drives_before={},
+        executed=policy,
+    )
+    pointed: list[int] = []
+    add_sample = agent.bank.add_sample
+
+    def recorded(k: int, x: Any, label: bool, **kwargs: Any) -> bool:
+        if label:
+            pointed.append(k)
+        return bool(add_sample(k, x, label, **kwargs))
+
+    agent.bank.add_sample = recorded  # type: ignore[method-assign]
+    learning._points(agent, step, rewarded, {})
+    candidates = [c for c in range(len(view.cnodes)) if int(view.cnode_goal[c]) in rewarded]
+    if explain:  # the most active goal first, then the most active of its C-Nodes
+        candidates.sort(key=lambda c: (-goal_acts[int(view.cnode_goal[c])], -cnode_acts[c]))
+    else:
+        candidates.sort(key=lambda c: -cnode_acts[c])
+    expected = [int(view.pnode_class[view.cnode_pnode[c]]) for c in candidates[:1]]
+    assert pointed == expected

@@ -13,11 +13,18 @@ The learning stage of the paper's section 2, with the reference's rules:
    of its P-Node; the others whose P-Node was active gain it as an antipoint.
    A reward no C-Node explains creates a new P-Node and C-Node (and, for a
    mission drive without a goal yet, the mission goal). With
-   ``explain_every_reward`` (``lifelong``) the first rewarded goal the executed
-   policy has no C-Node for gets one even when another goal's C-Node took the
-   point: a step that rewards two goals at once (in Taxi a drive to a landmark can
-   reach a row's effect goal and the mission's sub-goal) would otherwise give its
-   policy to the first goal's C-Node alone, and the other goal would never get one.
+   ``explain_every_reward`` (``lifelong``) a step that rewards several goals at once
+   (in Taxi a pick-up moves the passenger and gets them aboard; a drive to a landmark
+   can reach a row's effect goal and the mission's sub-goal) explains each of them:
+   the point goes to the most active C-Node of the *most active* rewarded goal (the
+   one nearest the mission), and the first rewarded goal the executed policy has no
+   C-Node for gets one even when another goal's C-Node took the point. By the paper's
+   rule the point goes to the most active C-Node, so a mission-linked goal's C-Node
+   that is silent in a state never learns it while a co-rewarded goal's C-Node covers
+   it (in Taxi the pick-up's mission-linked C-Node stayed silent at a landmark whose
+   pick-ups the "passenger moved" effect goal's C-Node took, and the pick-up lost the
+   draw there in half of the iterations or more); and a goal rewarded beside another
+   would never get a C-Node of that policy.
 3. **Training** of the classes whose prediction disagreed, then the internal
    policies' reactions.
 """
@@ -124,6 +131,12 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
     policy = agent.domain.index(step.executed)
     mine = np.flatnonzero(view.cnode_policy == policy) if view.cnodes else np.zeros(0, int)
     mine = mine[np.argsort(-step.cnodes_before[mine], kind="stable")]
+    credited = None  # the paper's: the first rewarded C-Node below, the most active
+    if agent.config.explain_every_reward:  # the C-Node of the most active rewarded goal
+        goals = step.goals_before
+        ranked = [c for c in mine.tolist() if int(view.cnode_goal[c]) in rewarded]
+        if ranked:  # the first of the most active goals: the most active C-Node among them
+            credited = max(ranked, key=lambda c: goals[view.cnode_goal[c]])
     explained: set[int] = set()
     point_added = False
     for c in mine:
@@ -133,7 +146,7 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
         k = int(view.pnode_class[p])
         if g in rewarded:
             explained.add(g)
-            if not point_added:
+            if not point_added and (credited is None or c == credited):
                 agent.bank.add_sample(k, step.before, True)
                 point_added = True
         elif step.classes_before[k] > thr:

@@ -103,10 +103,12 @@ The ``lifelong`` preset also lets top-down discovery build chains of any depth
 (``chains``, ``TopDownConfig.max_chain_depth``; the paper's ``combined`` keeps depth 1):
 a goal two levels down is what gives a step like asking for a fruit, which no goal of
 depth 1 rewards, a C-Node; the returns then choose among the deeper goals' C-Nodes. And
-it gives every rewarded goal a C-Node of the policy that reached it (``explain``,
-``MethodConfig.explain_every_reward``, in :mod:`emdb_kg.loop.learning`), so that a goal
-rewarded beside another, whose C-Node took the step's point, has C-Nodes for the values
-and returns to choose by.
+it explains every rewarded goal by a C-Node of the policy that reached it (``explain``,
+``MethodConfig.explain_every_reward``, in :mod:`emdb_kg.loop.learning`): the step's point
+goes to the C-Node of the most active rewarded goal, and a rewarded goal without a C-Node
+of that policy gets one, so that a goal rewarded beside another has C-Nodes for the
+values and returns to choose by, and a goal nearer the mission learns the states where a
+co-rewarded goal's C-Node is the more active.
 
 **Transfer.** A memory carried into a new task keeps its nodes, but its values are
 estimated again from the new task's trials: the evidence starts empty and the carried
