@@ -1,7 +1,12 @@
 """Small builders the tests share: an agent in the fruit shop, by the world's registered name,
-and a rollout of a plan through any world."""
+a rollout of a plan through any world, and a bench script imported from its file."""
 
 from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -31,3 +36,19 @@ def rollout(
             trial, steps = trial + 1, 0
             seen.append(world.reset(trial, missions=missions).perception)
     return seen
+
+
+BENCH = Path(__file__).resolve().parent.parent / "bench"
+
+
+def bench_module(name: str) -> ModuleType:
+    """The bench script ``bench/<name>.py``, imported from its file (bench/ is not a
+    package), once."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -3,18 +3,11 @@ rate of a tail it is given, and predicts the failures that tail makes at the cap
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import numpy as np
 
-BENCH = Path(__file__).resolve().parent.parent / "bench"
-_spec = importlib.util.spec_from_file_location("failure_tail", BENCH / "failure_tail.py")
-assert _spec is not None and _spec.loader is not None
-failure_tail = importlib.util.module_from_spec(_spec)
-sys.modules["failure_tail"] = failure_tail
-_spec.loader.exec_module(failure_tail)
+from tests.helpers import bench_module
+
+failure_tail = bench_module("failure_tail")
 
 
 def _episodes(

@@ -4,19 +4,13 @@ the twelve pick-up states and leaves the run's folder as it was."""
 from __future__ import annotations
 
 import hashlib
-import importlib.util
-import sys
 from pathlib import Path
 
 from emdb_kg.config import preset
 from emdb_kg.runs.experiments import run_one
+from tests.helpers import bench_module
 
-BENCH = Path(__file__).resolve().parent.parent / "bench"
-_spec = importlib.util.spec_from_file_location("taxi_pickup_probe", BENCH / "taxi_pickup_probe.py")
-assert _spec is not None and _spec.loader is not None
-taxi_pickup_probe = importlib.util.module_from_spec(_spec)
-sys.modules["taxi_pickup_probe"] = taxi_pickup_probe
-_spec.loader.exec_module(taxi_pickup_probe)
+taxi_pickup_probe = bench_module("taxi_pickup_probe")
 
 
 def _digests(folder: Path) -> dict[str, str]:

@@ -3,32 +3,14 @@ the report's test, and its null tells a run that never changes from one that fel
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-from types import ModuleType
-
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-BENCH = Path(__file__).resolve().parent.parent / "bench"
+from tests.helpers import bench_module
 
-
-def _module(name: str) -> ModuleType:
-    """A bench script, imported from its file (bench/ is not a package)."""
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-noise = _module("unlearning_noise")
-report = _module("lifelong_report")
+noise = bench_module("unlearning_noise")
+report = bench_module("lifelong_report")
 
 
 @settings(max_examples=40, deadline=None)

@@ -446,6 +446,23 @@ def test_a_lifelong_run_writes_values_that_validate_and_resumes_identically(tmp_
     assert isinstance(URIRef(rows[0]["item"]), URIRef)
 
 
+def _goals_with_cnodes(explain: bool, cnodes: list[int]) -> tuple[Agent, list[URIRef]]:
+    """A fruit-shop agent (``explain_every_reward`` as given) with one effect goal per entry
+    of ``cnodes``, each with that many C-Nodes of the first policy (P-Nodes seeded with the
+    zero state); the view refreshed."""
+    agent = fruit_shop_agent(preset("combined").replace(explain_every_reward=explain))
+    policy, state = agent.domain[0], np.zeros_like(agent.state)
+    made = [
+        agent.new_goal(f"goal {i}", origin="environment-effect", own_class=True)
+        for i in range(len(cnodes))
+    ]
+    for goal, count in zip(made, cnodes, strict=True):
+        for _ in range(count):
+            agent.new_pnode_and_cnode(goal, policy, state)
+    agent.refresh_view()
+    return agent, made
+
+
 @given(
     st.lists(st.tuples(st.booleans(), st.booleans()), min_size=1, max_size=4),
     st.booleans(),
@@ -459,17 +476,8 @@ def test_explain_gives_the_first_rewarded_goal_without_a_cnode_one(
     rewarded goal); ``explain_every_reward`` makes one for the first rewarded goal without
     a C-Node of that policy, whether or not another's C-Node took the point; never more
     than one a step."""
-    agent = fruit_shop_agent(preset("combined").replace(explain_every_reward=explain))
-    policy = agent.domain[0]
-    state = np.zeros_like(agent.state)
-    made = [
-        agent.new_goal(f"goal {i}", origin="environment-effect", own_class=True)
-        for i in range(len(goals))
-    ]
-    for goal, (has_cnode, _) in zip(made, goals, strict=True):
-        if has_cnode:
-            agent.new_pnode_and_cnode(goal, policy, state)
-    agent.refresh_view()
+    agent, made = _goals_with_cnodes(explain, [int(has) for has, _ in goals])
+    policy, state = agent.domain[0], np.zeros_like(agent.state)
     view = agent.view
     rewarded = [view.goal_pos[g] for g, (_, hit) in zip(made, goals, strict=True) if hit]
     step = Step(
@@ -506,17 +514,8 @@ def test_explain_gives_the_point_to_the_most_active_rewarded_goals_cnode(
     active C-Node whose goal was rewarded; ``explain_every_reward`` gives it to the most
     active C-Node of the most active rewarded goal (so a goal nearer the mission learns the
     states where a co-rewarded goal's C-Node is the more active). One point either way."""
-    agent = fruit_shop_agent(preset("combined").replace(explain_every_reward=explain))
-    policy = agent.domain[0]
-    state = np.zeros_like(agent.state)
-    made = [
-        agent.new_goal(f"goal {i}", origin="environment-effect", own_class=True)
-        for i in range(len(goals))
-    ]
-    for goal, (cnodes, _) in zip(made, goals, strict=True):
-        for _ in range(cnodes):
-            agent.new_pnode_and_cnode(goal, policy, state)
-    agent.refresh_view()
+    agent, made = _goals_with_cnodes(explain, [cnodes for cnodes, _ in goals])
+    policy, state = agent.domain[0], np.zeros_like(agent.state)
     view = agent.view
     rewarded = [view.goal_pos[g] for g, (_, hit) in zip(made, goals, strict=True) if hit]
     goal_acts = [0.2 + 0.8 * random.random() for _ in view.goals]
