@@ -65,10 +65,6 @@ class EffectRule:
         """The effect is already there (the value is at its top)."""
         return value >= 1.0 - (self.tolerance or 0.0)
 
-    def present_all(self, values: np.ndarray) -> np.ndarray:
-        """Element-wise :meth:`present`."""
-        return np.asarray(values >= 1.0 - (self.tolerance or 0.0))
-
     def jumped(self, before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """Element-wise: the value rose by ``jump`` (``math.isclose``, or within the
         tolerance)."""
@@ -84,6 +80,16 @@ class EffectRule:
         if self.tolerance is None:
             return abs(rise - self.jump) <= _RELATIVE * max(abs(rise), abs(self.jump))
         return abs(rise - self.jump) <= self.tolerance
+
+    def brought_about(self, before: np.ndarray, after: np.ndarray, dimension: int) -> bool:
+        """The step from ``before`` to ``after`` brought the effect on ``dimension`` about:
+        it was not there, and the value jumped (an effect goal's reward). On Python floats
+        for float64 states, the same doubles; other dtypes take the element-wise test."""
+        if before.dtype == np.float64 and after.dtype == np.float64:
+            was, now = float(before[dimension]), float(after[dimension])
+            return not self.present(was) and self.jumped_value(was, now)
+        was_a, now_a = before[dimension : dimension + 1], after[dimension : dimension + 1]
+        return not self.present(float(was_a[0])) and bool(self.jumped(was_a, now_a)[0])
 
 
 @dataclass
@@ -143,11 +149,7 @@ class ExternalEffectance(InternalPolicy):
 
     def rewarded(self, dimension: int, before: np.ndarray, after: np.ndarray) -> bool:
         """An effect goal's reward: its value jumped from below its top."""
-        if before.dtype == np.float64 and after.dtype == np.float64:  # Python floats: same doubles
-            was_f, now_f = float(before[dimension]), float(after[dimension])
-            return not self.rule.present(was_f) and self.rule.jumped_value(was_f, now_f)
-        was, now = before[dimension : dimension + 1], after[dimension : dimension + 1]
-        return not self.rule.present(float(was[0])) and bool(self.rule.jumped(was, now)[0])
+        return self.rule.brought_about(before, after, dimension)
 
     def after_learning(self, agent: Agent) -> None:
         """Effect goals become learned above their threshold, and unlearned well below it."""

@@ -909,23 +909,8 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> list[int]:
     view = layout.view
     hit = [g for g, drive in view.drive_goals if step.drive_rewards.get(drive, False)]
     if view.effect_goals:
-        hit += _effects_reached(layout.rule, view.effect_goals, step.before, step.after)
+        rule = layout.rule
+        hit += [g for g, d in view.effect_goals if rule.brought_about(step.before, step.after, d)]
     after, before, delta = step.classes_after, step.classes_before, layout.topdown_delta
     hit += [g for g, k in layout.topdown if after[k] - before[k] > delta]  # numpy scalars
     return sorted(set(hit))
-
-
-def _effects_reached(
-    rule: EffectRule, effects: list[tuple[int, int]], before: np.ndarray, after: np.ndarray
-) -> list[int]:
-    """The effect goals of ``effects`` ((goal, dimension) pairs) whose effect the step from
-    ``before`` to ``after`` brought about: absent before, and jumped."""
-    if before.dtype == np.float64 and after.dtype == np.float64:  # Python floats: same doubles
-        was, now = before.tolist(), after.tolist()
-        return [
-            g for g, d in effects if not rule.present(was[d]) and rule.jumped_value(was[d], now[d])
-        ]
-    dims = [d for _, d in effects]
-    was_a, now_a = before[dims], after[dims]
-    came = ~rule.present_all(was_a) & rule.jumped(was_a, now_a)
-    return [g for (g, _), c in zip(effects, came.tolist(), strict=True) if c]
