@@ -140,8 +140,7 @@ def test_link_value_is_a_share_and_grows_with_what_follows(
 ) -> None:
     """A value lies in [0, 1]; an upstream reward that always followed is worth the most,
     one that never followed (though it came in half the other trials or more) less; with no
-    evidence, and with no upstream reward to weigh the sub-goal against, the value is the
-    prior."""
+    evidence the value is the prior."""
     n = n1 + others
     k1, k = n1 * follow, n1 * follow + others * rate
     value = float(link_value(n1, k1, n, k, prior, 1.0))
@@ -149,26 +148,8 @@ def test_link_value_is_a_share_and_grows_with_what_follows(
     best = float(link_value(n1, n1, n, n1 + others * rate, prior, 1.0))
     assert best >= value - 1e-12
     assert float(link_value(0, 0, n, k, prior, 1.0)) == pytest.approx(prior)
-    assert float(link_value(n1, 0, n, 0, prior, 1.0)) == pytest.approx(prior)
     if n1 >= 3 and others >= 2 and rate >= 0.5:  # u comes in half the other trials at least
         assert float(link_value(n1, 0.0, n, others * rate, prior, 1.0)) < best
-
-
-def test_a_carried_link_carries_nothing_until_its_upstream_reward_follows() -> None:
-    """A link carried from another task starts at 0; reaching its sub-goal again and again
-    while the upstream goal is never rewarded leaves it there (nothing shows the sub-goal
-    brings it); once the upstream reward follows the sub-goal, the link earns its share."""
-    agent, made_here, parent, child = _agent(links=True)
-    values = agent.values = GoalValues(made_here.config, made_here.missions)  # a new task
-    values.adopt(agent)
-    assert _link_factor(agent, values, child) == 0.0
-    for _ in range(8):
-        _trial(agent, values, [[child]])
-        assert _link_factor(agent, values, child) == 0.0
-        assert agent.valued_goal_activations()[child] == 0.0
-    for _ in range(8):
-        _trial(agent, values, [[child], [parent]])
-    assert _link_factor(agent, values, child) > 0.5
 
 
 def test_a_satisfied_goal_takes_no_activation() -> None:

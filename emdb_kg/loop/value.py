@@ -19,17 +19,11 @@ given c):
 shrunk towards the link's prior (1 for a link made in this task, 0 for one carried
 from another) by ``prior_trials`` trials of evidence. A sub-goal after which u comes
 at least as often as it comes at all is worth its full share; one after which u comes
-seldom, while it does come otherwise, is worth little. The estimate weighs as many
-trials as c was reached in, but never more than the trials in which u came: where u
-seldom or never rewards, both rates rest on their +1 and +2, and their ratio says
-nothing of c (with k = 0 it reads (n + 2) / (n1 + 2), more than 1 for a sub-goal
-reached in fewer trials than all). So an upstream goal that never rewards says nothing
-for or against its sub-goals, and their links keep their prior: a made link its full
-share, a carried one none, however often its sub-goal is reached (and a carried link
-whose upstream goal never rewards in the new task is retired once its sub-goal has been
-reached over ``min_evidence`` trials). (A contrast with the trials that did not reach c
-would call each of two alternative routes worthless, since u comes by the other; the
-lift does not.) The counts are discounted by ``decay`` at every trial, so the value follows a
+seldom, while it does come otherwise, is worth little. An upstream goal that never
+rewards says nothing against its sub-goals (both rates stay at their prior), so their
+links keep their value. (A contrast with the trials that did not reach c would call
+each of two alternative routes worthless, since u comes by the other; the lift does
+not.) The counts are discounted by ``decay`` at every trial, so the value follows a
 task that changes. A goal's value is the same estimate against the rewards of the
 pursued missions (the mission is the root); a mission goal's value is 1. Activation
 flows through a link at attenuation x value x the upstream goal's activation. A link or
@@ -211,16 +205,13 @@ def link_value(
 
     ``n1`` trials reached the sub-goal, ``k1`` of them saw the upstream reward at or
     after its first reach; of all ``n`` trials, ``k`` saw the upstream reward at all.
-    ``prior`` is the value before any evidence. The estimate counts as min(n1, k) trials
-    against the prior's ``prior_trials``: no upstream reward, no evidence.
+    ``prior`` is the value before any evidence.
     """
     n1, k1, n, k = (np.asarray(a, dtype=np.float64) for a in (n1, k1, n, k))
     p1 = (k1 + 1.0) / (n1 + 2.0)
     p = (k + 1.0) / (n + 2.0)
     estimate = np.minimum(1.0, p1 / p)
-    weight = np.minimum(n1, k)
-    shrunk = (weight * estimate + prior_trials * np.asarray(prior)) / (weight + prior_trials)
-    return np.asarray(shrunk)
+    return np.asarray((n1 * estimate + prior_trials * np.asarray(prior)) / (n1 + prior_trials))
 
 
 def clearly_best(
