@@ -152,6 +152,25 @@ def test_link_value_is_a_share_and_grows_with_what_follows(
         assert float(link_value(n1, 0.0, n, others * rate, prior, 1.0)) < best
 
 
+def test_a_carried_link_is_taken_up_on_trust_and_brought_down_by_the_upstream_reward() -> None:
+    """A link carried from another task starts at 0; reaching its sub-goal in the new task,
+    before the goal above it has rewarded there, takes it up (nothing yet says against
+    it); once the upstream goal rewards, and only before the sub-goal, it is retired."""
+    agent, made_here, parent, child = _agent(links=True)
+    values = agent.values = GoalValues(made_here.config, made_here.missions)  # a new task
+    values.adopt(agent)
+    assert _link_factor(agent, values, child) == 0.0
+    assert agent.valued_goal_activations()[child] == 0.0
+    for _ in range(4):
+        _trial(agent, values, [[child]])
+    assert _link_factor(agent, values, child) > 0.7
+    for _ in range(30):
+        _trial(agent, values, [[parent], [child]])
+    row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
+    assert values.links.retired[row]
+    assert _link_factor(agent, values, child) == 0.0
+
+
 def test_a_satisfied_goal_takes_no_activation() -> None:
     """An effect goal whose effect is already there, and the sub-goals under it, get none."""
     agent, _, parent, child = _agent(satisfied=True)

@@ -16,26 +16,32 @@ given c):
     p1 = (k1 + 1) / (n1 + 2)        p = (k + 1) / (n + 2)
     value = min(1, p1 / p)
 
-shrunk towards the link's prior (1 for a link made in this task, 0 for one carried
-from another) by ``prior_trials`` trials of evidence. A sub-goal after which u comes
-at least as often as it comes at all is worth its full share; one after which u comes
-seldom, while it does come otherwise, is worth little. An upstream goal that never
-rewards says nothing against its sub-goals (both rates stay at their prior), so their
-links keep their value. (A contrast with the trials that did not reach c would call
-each of two alternative routes worthless, since u comes by the other; the lift does
-not.) The counts are discounted by ``decay`` at every trial, so the value follows a
-task that changes. A goal's value is the same estimate against the rewards of the
-pursued missions (the mission is the root); a mission goal's value is 1. Activation
+shrunk towards the link's prior (1 for a link made in this task, 0 for one carried from
+another) by ``prior_trials`` trials of evidence. A sub-goal after which u comes at least
+as often as it comes at all is worth its full share; one after which u comes seldom,
+while it does come otherwise, is worth little. An upstream goal that never rewards says
+nothing against its sub-goals: with k = 0 the ratio reads (n + 2) / (n1 + 2), at least
+1, so a link made here keeps its full share, and a carried one climbs to n1 / (n1 + 1)
+as its sub-goal is reached in the new task, before the goal above it has rewarded there
+(taken up on trust, and brought down by the upstream rewards that then do not follow
+it). Waiting instead for the upstream reward (weighing the estimate by min(n1, k)) was
+measured over 20 transfer runs: one of them never left a loop its carried memory held it
+in, since nothing pulled it along the routes the memory could not yet prove
+(``docs/results/transfer-screens/``). (A contrast with the trials that did not reach c
+would call each of two alternative routes worthless, since u comes by the other; the
+lift does not.) The counts are discounted by ``decay`` at every trial, so the value
+follows a task that changes. A goal's value is the same estimate against the rewards of
+the pursued missions (the mission is the root); a mission goal's value is 1. Activation
 flows through a link at attenuation x value x the upstream goal's activation. A link or
 goal whose value stays below ``retire_below`` over ``min_evidence`` trials of reaching
 it is *retired*: it carries no activation (a retired goal gets none at all). It is
 recorded in the graph with its evidence (``emdb:Retirement``), never deleted, and
-returns when its value climbs over ``restore_above`` on the evidence that still comes
-in (a goal is still reached now and then, by novelty or on the way to others). A goal
-whose reward cannot come from the current state (an effect already present; a
-top-down goal whose P-Node is already active, so its activation cannot rise by the
-delta) is *satisfied*: it brings nothing now, so it takes no activation and passes
-none to its sub-goals (``satisfied``).
+returns when its value climbs over ``restore_above`` on the evidence that still comes in
+(a goal is still reached now and then, by novelty or on the way to others). A goal whose
+reward cannot come from the current state (an effect already present; a top-down goal
+whose P-Node is already active, so its activation cannot rise by the delta) is
+*satisfied*: it brings nothing now, so it takes no activation and passes none to its
+sub-goals (``satisfied``).
 
 **Measured links** (``links``). Bottom-up discovery links a goal under another when
 its classifier estimates say that reaching the first puts the robot where the second's
@@ -113,7 +119,8 @@ co-rewarded goal's C-Node is the more active.
 **Transfer.** A memory carried into a new task keeps its nodes, but its values are
 estimated again from the new task's trials: the evidence starts empty and the carried
 links start at a prior of 0, so a carried mission whose meaning changed pulls through
-none of its old links until they prove themselves in the new task.
+none of its old links until their sub-goals are reached in the new task; from then on
+the new task's evidence values them (above: on trust until the goal above rewards).
 """
 
 from __future__ import annotations
