@@ -17,6 +17,7 @@ from rdflib import URIRef
 
 from emdb_kg.config import ABLATIONS, METHODS, PAPER_METHODS, VALUE_MECHANISMS, MethodConfig, preset
 from emdb_kg.loop import learning
+from emdb_kg.loop import value as value_module
 from emdb_kg.loop.agent import Agent
 from emdb_kg.loop.effectance import ExternalEffectance
 from emdb_kg.loop.learning import Step
@@ -169,6 +170,35 @@ def test_a_carried_link_is_taken_up_on_trust_and_brought_down_by_the_upstream_re
     row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
     assert values.links.retired[row]
     assert _link_factor(agent, values, child) == 0.0
+
+
+@given(st.floats(0.0, 1.0, width=32), st.floats(0.0, 1.0, width=32))
+@settings(max_examples=60, deadline=None)
+def test_the_evidence_reads_a_top_down_reward_as_learning_does(before: float, after: float) -> None:
+    """The value module's evidence and learning read the same top-down reward on the
+    classes' float32 activations, at and near the delta too (from float32(0.1) to
+    float32(0.6) the rise is above the delta of 0.5 in doubles, and rounds to 0.5 in
+    float32)."""
+    agent, values, _, child = _agent(links=True)
+    k = int(agent.view.goal_class[child])
+    assert agent.topdown_delta == 0.5
+    near = (float(np.float32(0.1)), float(np.float32(0.6)))
+    for b, a in ((before, after), near, (0.25, 0.75)):
+        classes_before = np.zeros(len(agent.bank), dtype=np.float32)
+        classes_after = np.zeros(len(agent.bank), dtype=np.float32)
+        classes_before[k], classes_after[k] = b, a
+        step = Step(
+            before=agent.state,
+            classes_before=classes_before,
+            goals_before=np.zeros(len(agent.view.goals)),
+            cnodes_before=np.zeros(len(agent.view.cnodes)),
+            drives_before={},
+            executed=agent.domain[0],
+            after=agent.state,
+            classes_after=classes_after,
+        )
+        learned = learning._goal_rewarded(agent, child, step, {})
+        assert (child in value_module._reached(agent, values.layout(agent), step)) == learned
 
 
 def test_a_satisfied_goal_takes_no_activation() -> None:

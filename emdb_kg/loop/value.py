@@ -128,13 +128,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from rdflib import URIRef
 
 from emdb_kg.errors import ConfigError
 from emdb_kg.loop.compiled import MemoryView
+from emdb_kg.loop.topdown import InternalEffectance
 
 if TYPE_CHECKING:
     from emdb_kg.loop.agent import Agent
@@ -331,7 +332,10 @@ class _Layout:
     rule: EffectRule
     """The agent's effect rule and ..."""
     topdown_delta: float
-    """... the rise that rewards a top-down goal (constants of the run, read once a view)."""
+    """... the rise that rewards a top-down goal, and ..."""
+    topdown_rule: InternalEffectance
+    """... the policy whose rule that rise is read by (constants of the run, read once a
+    view)."""
 
 
 def _link_key(child: URIRef, parent: URIRef) -> str:
@@ -436,6 +440,7 @@ class GoalValues:
             ],
             rule=agent.effect_rule,
             topdown_delta=agent.topdown_delta,
+            topdown_rule=cast(InternalEffectance, agent.internal[InternalEffectance.name]),
         )
         if old is not None:  # this trial's reaches move to the new positions
             moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
@@ -918,6 +923,7 @@ def _reached(agent: Agent, layout: _Layout, step: Step) -> list[int]:
     if view.effect_goals:
         rule = layout.rule
         hit += [g for g, d in view.effect_goals if rule.brought_about(step.before, step.after, d)]
-    after, before, delta = step.classes_after, step.classes_before, layout.topdown_delta
-    hit += [g for g, k in layout.topdown if after[k] - before[k] > delta]  # numpy scalars
+    # the rule learning reads (``learning._goal_rewarded``), on the same doubles
+    after, before, rewarded = step.classes_after, step.classes_before, layout.topdown_rule.rewarded
+    hit += [g for g, k in layout.topdown if rewarded(float(after[k]) - float(before[k]))]
     return sorted(set(hit))
