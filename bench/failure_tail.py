@@ -29,12 +29,15 @@ folders (a ``table.json`` and ``episodes/``).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from lifelong_report import episodes
 
 PAST = 2
 """The tail is fitted past this many extra policy steps (the first few extra steps are a
@@ -88,9 +91,7 @@ def _runs(folder: Path, method: str) -> list[tuple[str, Tail]]:
     table = json.loads((folder / "table.json").read_text())
     got = []
     for entry in table["methods"].get(method, {}).get("runs", []):
-        path = folder / "episodes" / f"{method}-seed{entry['seed']}.csv"
-        with path.open() as handle:
-            rows = list(csv.DictReader(handle))
+        rows = episodes(folder, method, entry)
         got.append(
             (
                 f"seed {entry['seed']}",

@@ -60,6 +60,13 @@ def _fmt(values: list[float], digits: int = 2) -> str:
     return f"{statistics.fmean(values):.{digits}f} ± {sd:.{digits}f}"
 
 
+def episodes(folder: Path, method: str, run: dict[str, Any]) -> list[dict[str, str]]:
+    """The episodes of one run (an entry of ``table.json``'s ``runs``) of a benchmark
+    folder, as the rows of its CSV."""
+    with (folder / "episodes" / f"{method}-seed{run['seed']}.csv").open() as handle:
+        return list(csv.DictReader(handle))
+
+
 def benchmark_rows(folder: Path) -> list[dict[str, Any]]:
     """One row per method of a benchmark folder."""
     table = json.loads((folder / "table.json").read_text())
@@ -67,9 +74,7 @@ def benchmark_rows(folder: Path) -> list[dict[str, Any]]:
     for method, entry in table["methods"].items():
         tests, firsts, seconds, steps_total = [], [], [], []
         for run in entry["runs"]:
-            episodes = folder / "episodes" / f"{method}-seed{run['seed']}.csv"
-            with episodes.open() as handle:
-                data = list(csv.DictReader(handle))
+            data = episodes(folder, method, run)
             success = [float(r["success"]) for r in data]
             steps = [float(r["primitive_steps"]) for r in data]
             tests.append(unlearning(success, steps))

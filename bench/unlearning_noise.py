@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from lifelong_report import STRIDE, WINDOW, unlearning
+from lifelong_report import STRIDE, WINDOW, episodes, unlearning
 
 
 @dataclass(frozen=True)
@@ -131,7 +131,7 @@ def load(folder: Path, method: str) -> list[Run]:
         table = json.loads((folder / "table.json").read_text())
         runs = []
         for entry in table["methods"].get(method, {}).get("runs", []):
-            rows = _csv(folder / "episodes" / f"{method}-seed{entry['seed']}.csv")
+            rows = episodes(folder, method, entry)
             runs.append(
                 Run(
                     f"seed {entry['seed']}",
