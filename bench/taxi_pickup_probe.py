@@ -22,10 +22,8 @@ from pathlib import Path
 
 from rdflib.namespace import RDFS
 
-from emdb_kg.loop.agent import Agent
-from emdb_kg.memory.long_term import LongTermMemory
 from emdb_kg.runs.checkpoint import latest_checkpoint
-from emdb_kg.runs.experiments import config_from_dict
+from emdb_kg.runs.experiments import agent_at
 from emdb_kg.runs.worlds import make_world
 
 LANDMARKS = "RGYB"
@@ -36,11 +34,9 @@ def probe(folder: Path) -> list[str]:
     checkpoint = latest_checkpoint(folder)
     if checkpoint is None:
         raise SystemExit(f"no checkpoint in {folder}")
-    state = checkpoint.state["agent"]
     world = make_world("taxi", trials=1)
-    memory = LongTermMemory.load(checkpoint.memory_file, run_id=str(state["run_id"]))
-    agent = Agent(config_from_dict(state["config"]), world, seed=int(state["seed"]), ltm=memory)
-    agent.load_state_dict(state, checkpoint.bank)
+    agent = agent_at(checkpoint, world)
+    memory = agent.ltm
     agent.refresh_view()
     view = agent.view
     labels = {s: str(o) for s, o in memory.graph.subject_objects(RDFS.label)}

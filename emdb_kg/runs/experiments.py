@@ -46,6 +46,7 @@ from emdb_kg.runs.worlds import import_modules, make_world
 __all__ = [
     "DEFAULT_WORLD",
     "RunResult",
+    "agent_at",
     "config_from_dict",
     "read_run_seconds",
     "read_trials",
@@ -226,15 +227,7 @@ def resume_run(
     identity = str(run.get("id") or new_run_id(config.name, int(state["seed"])))
     namespace = str(state["run_id"])
     target = None if open_memory is None else open_memory(namespace, identity)
-    memory = _load_memory(checkpoint, target, run_id=namespace)
-    agent = Agent(config, world, seed=int(state["seed"]), ltm=memory)
-    try:
-        agent.load_state_dict(state, checkpoint.bank)
-    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as exc:
-        raise InputError(
-            f"checkpoint {checkpoint.folder.name}: its state does not load "
-            f"({type(exc).__name__}: {exc})"
-        ) from exc
+    agent = agent_at(checkpoint, world, target)
     agent.records = read_trials(checkpoint.trials_file)
     run_folder = Path(folder)
     if (run_folder / "manifest.json").is_file():  # given a checkpoint: its run is two levels up
@@ -250,6 +243,23 @@ def resume_run(
 
 def _warn(message: str) -> None:
     print(f"emdb-kg: warning: {message}", file=sys.stderr)
+
+
+def agent_at(checkpoint: Checkpoint, world: World, target: LongTermMemory | None = None) -> Agent:
+    """The agent of a checkpoint, as it was then, in ``world``: its memory (a new embedded
+    one, or ``target``, emptied first), its bank and its state. :func:`resume` goes on
+    from it; a probe reads it without stepping the world."""
+    state = checkpoint.state["agent"]
+    memory = _load_memory(checkpoint, target, run_id=str(state["run_id"]))
+    agent = Agent(config_from_dict(state["config"]), world, seed=int(state["seed"]), ltm=memory)
+    try:
+        agent.load_state_dict(state, checkpoint.bank)
+    except (KeyError, TypeError, ValueError, AttributeError, RuntimeError) as exc:
+        raise InputError(
+            f"checkpoint {checkpoint.folder.name}: its state does not load "
+            f"({type(exc).__name__}: {exc})"
+        ) from exc
+    return agent
 
 
 def _load_memory(
