@@ -11,12 +11,21 @@ shorter pays more of it per iteration (in DoorKey a reset costs about as much as
 iterations of the agent). The runs are the same seeds the benchmarks use, shorter: the
 fruit shop's first ``--trials`` trials, DoorKey-5x5's first ``--episodes``.
 
+``--methods`` adds other presets to the comparison (``only-explain`` and the other
+``only-*`` presets: each of ``lifelong``'s mechanisms alone, to see which one costs what);
+every ratio is against ``combined``. Beside the times it prints what each run's memory
+holds at its end (goals, C-Nodes, perceptual classes), since an iteration's forward,
+points and learning scale with them, and how many training events (a class trained once)
+the run met: a class trains when its prediction disagrees with a label, so a method's
+training per iteration follows what its runs live, not only its code.
+
 Run: ``python bench/lifelong_bench.py`` (about three minutes on one core).
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import platform
 import time
 from collections.abc import Callable
@@ -69,18 +78,21 @@ class _TimedWorld:
 
 
 class _TrainingClock:
-    """While entered, ``ClassifierBank.train_pending`` adds its CPU time to ``seconds``
-    (the bank is built inside the run, so its class is what can be clocked); the method
-    is put back on exit."""
+    """While entered, ``ClassifierBank.train_pending`` adds its CPU time to ``seconds`` and
+    the classes it trained to ``events`` (the bank is built inside the run, so its class
+    is what can be clocked); the method is put back on exit."""
 
     def __enter__(self) -> _TrainingClock:
         self.seconds = 0.0
+        self.events = 0
         self._original = original = ClassifierBank.train_pending
 
         def clocked(bank: ClassifierBank, *args: Any, **kwargs: Any) -> Any:
             start = time.process_time()
             try:
-                return original(bank, *args, **kwargs)
+                trained = original(bank, *args, **kwargs)
+                self.events += len(trained)
+                return trained
             finally:
                 self.seconds += time.process_time() - start
 
@@ -91,10 +103,27 @@ class _TrainingClock:
         ClassifierBank.train_pending = self._original  # type: ignore[method-assign]
 
 
+def _held(result: Any) -> dict[str, int]:
+    """What a run's memory holds at its end: goals, C-Nodes and perceptual classes."""
+    counts = {
+        str(row["class"]).rsplit("#", 1)[-1]: int(row["count"])
+        for row in result.memory.query("node_counts").values()
+    }
+    return {
+        "goals": counts.get("Goal", 0),
+        "cnodes": counts.get("CNode", 0),
+        "classes": 0 if result.bank is None else len(result.bank),
+    }
+
+
 def _timed(method: str, world_name: str, trials: int) -> dict[str, float]:
-    """CPU seconds of the run, of the world within it and of the training within it, and
-    the iterations."""
+    """CPU seconds of the run, of the world within it and of the training within it, the
+    iterations, and what the memory holds at the end (:func:`_held`)."""
     world = _TimedWorld(make_world(world_name, trials=trials))
+    # the earlier runs' garbage (their memories' object graphs) is collected now, not by
+    # a collection that happens to fall inside this run: runs of one seed allocate alike,
+    # so such a collection would land in the same method's run in every repeat
+    gc.collect()
     with _TrainingClock() as training:
         start = time.process_time()
         result = run_one(preset(method), 0, trials=trials, world=world)
@@ -103,7 +132,9 @@ def _timed(method: str, world_name: str, trials: int) -> dict[str, float]:
         "run": seconds,
         "world": world.seconds,
         "training": training.seconds,
+        "events": training.events,
         "iterations": sum(r.iterations for r in result.trials),
+        **_held(result),
     }
 
 
@@ -112,7 +143,15 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=400, help="fruit-shop trials per run")
     parser.add_argument("--episodes", type=int, default=800, help="DoorKey episodes per run")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument(
+        "--methods",
+        default="lifelong",
+        help="comma-separated presets to time against combined (default: lifelong)",
+    )
     args = parser.parse_args()
+    methods = ["combined", *(m for m in args.methods.split(",") if m and m != "combined")]
+    for method in methods:
+        preset(method)  # an unknown name fails here, before any run
     torch.set_num_threads(1)
     worlds: dict[str, Callable[[str], dict[str, float]]] = {
         "fruit shop": lambda m: _timed(m, "fruit-shop", args.trials),
@@ -120,8 +159,9 @@ def main() -> None:
     }
     print(f"CPU: {_cpu()}; best of {args.repeats} alternating runs, CPU ms per iteration")
     print(
-        f"{'world':<14} {'measured':<12} {'combined':>10} {'lifelong':>10} {'ratio':>7}"
-        f" {'iterations (combined, lifelong)':>32}"
+        f"{'world':<14} {'measured':<12}"
+        + "".join(f" {m:>13}" for m in methods)
+        + "".join(f" {m + '/c':>15}" for m in methods[1:])
     )
     parts = (
         ("run", "whole run"),
@@ -129,13 +169,14 @@ def main() -> None:
         ("training", "  training"),
         ("rest", "  the rest"),
     )
+    held: dict[str, dict[str, dict[str, float]]] = {}
     for name, run in worlds.items():
-        best = {m: {part: float("inf") for part, _ in parts} for m in ("combined", "lifelong")}
-        counts = {}
+        best = {m: {part: float("inf") for part, _ in parts} for m in methods}
+        held[name] = {}
         for _ in range(args.repeats):
             for method, times in best.items():
                 got = run(method)
-                counts[method] = int(got["iterations"])
+                held[name][method] = got
                 per = 1e3 / max(1.0, got["iterations"])
                 agent = got["run"] - got["world"]
                 measured = {
@@ -147,9 +188,23 @@ def main() -> None:
                 for part, seconds in measured.items():  # each part's best run on its own
                     times[part] = min(times[part], seconds * per)
         for part, label in parts:
-            a, b = best["combined"][part], best["lifelong"][part]
-            its = f"{counts['combined']}, {counts['lifelong']}"
-            print(f"{name:<14} {label:<12} {a:>10.3f} {b:>10.3f} {b / a:>7.2f} {its:>32}")
+            row = f"{name:<14} {label:<12}" + "".join(f" {best[m][part]:>13.3f}" for m in methods)
+            base = best["combined"][part]
+            print(row + "".join(f" {best[m][part] / base:>15.2f}" for m in methods[1:]))
+    print()
+    print("what each run holds at its end, and its training events (the same in every repeat)")
+    print(
+        f"{'world':<14} {'method':<14} {'iterations':>10} {'goals':>6}"
+        f" {'C-Nodes':>8} {'classes':>8} {'events':>7} {'per 1k its':>10}"
+    )
+    for name, runs in held.items():
+        for method in methods:
+            got = runs[method]
+            print(
+                f"{name:<14} {method:<14} {int(got['iterations']):>10} {int(got['goals']):>6}"
+                f" {int(got['cnodes']):>8} {int(got['classes']):>8} {int(got['events']):>7}"
+                f" {1e3 * got['events'] / max(1.0, got['iterations']):>10.1f}"
+            )
 
 
 if __name__ == "__main__":
