@@ -1,0 +1,119 @@
+"""How a carried goal's class reads the new task's states, before and after the new task
+has labelled it.
+
+Starts DoorKey-5x5 (DoorKey's objects, as the transfer benchmark sees it) from a run's
+memory (``FROM``, an ``emdb/lifelong/seed-N`` folder of an Unlock benchmark) and runs
+``--episodes`` episodes of ``lifelong`` with ``--seed``, once per count given. After each
+it walks a fresh episode of the world along ``--path`` (policies by name) and prints, for
+every goal whose class has samples:
+
+- the class's activation in the state reached (what the satisfied gate reads), and the
+  rule behind it: a class with points and no antipoint reads the only-points constant,
+  whatever the state; once it has both, the network decides;
+- its points and antipoints, and how many of its points came from states like the one
+  reached in the goal dimensions the probe names (``--dims``: the key carried, the door
+  locked), so a class that has points there and still reads 0 is one whose network
+  separates its old points from the new task's few antipoints by something else.
+
+The probe's runs are its own (the world built as ``make_world`` builds it, no budget
+meter), so their episodes are not the benchmark's, seed for seed; their success over the
+episodes run is printed beside, to show whether this seed's run loops too.
+
+Run: ``python bench/transfer_class_probe.py --seed 3 --episodes 1,100
+results/benchmarks/unlock-as-doorkey/emdb/lifelong/seed-3``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+import torch
+from rdflib.namespace import RDFS
+
+from emdb_kg.config import preset
+from emdb_kg.loop.agent import Agent
+from emdb_kg.runs.experiments import run_one
+from emdb_kg.runs.worlds import make_world
+
+WORLD = "minigrid:MiniGrid-DoorKey-5x5-v0"
+OPTIONS = {"objects": "key,door,goal"}
+
+
+def _agent_after(source: Path, seed: int, episodes: int) -> tuple[Agent, float]:
+    """The agent after ``episodes`` DoorKey episodes from ``source``'s memory, and their
+    success rate."""
+    grabbed: list[Agent] = []
+    world = make_world(WORLD, trials=episodes, options=OPTIONS)
+    original = Agent.run_trial
+
+    def run_trial(agent: Agent) -> object:
+        if not grabbed:
+            grabbed.append(agent)
+        return original(agent)
+
+    Agent.run_trial = run_trial  # type: ignore[method-assign,assignment]
+    try:
+        result = run_one(preset("lifelong"), seed, trials=episodes, world=world, from_memory=source)
+    finally:
+        Agent.run_trial = original  # type: ignore[method-assign]
+    success = sum(r.success for r in result.trials) / max(1, len(result.trials))
+    return grabbed[0], success
+
+
+def probe(source: Path, seed: int, episodes: int, path: list[str], dims: list[str]) -> list[str]:
+    """The lines for one count of episodes (module docstring)."""
+    agent, success = _agent_after(source, seed, episodes)
+    world = agent.world
+    names = list(world.policy_names)
+    unknown = [p for p in path if p not in names]
+    if unknown:
+        raise SystemExit(f"no policy {unknown[0]!r}; the world's are {', '.join(names)}")
+    perception = list(world.perception_names)
+    at = [perception.index(d) for d in dims]
+    agent.start_trial()
+    for policy in path:
+        agent._perceive(world.step(names.index(policy)).perception)
+    state = np.asarray(agent.state, dtype=np.float32)
+    bank, view = agent.bank, agent.view
+    labels = {str(s): str(o) for s, o in agent.ltm.graph.subject_objects(RDFS.label)}
+    reading = bank.activations(state)
+    lines = [
+        f"after {episodes} DoorKey episodes (success {success:.2f}), then {' -> '.join(path)}:",
+        "  " + ", ".join(f"{d} {float(state[i]):.2f}" for d, i in zip(dims, at, strict=True)),
+    ]
+    for g, iri in enumerate(view.goals):
+        k = int(view.goal_class[g])
+        points, antipoints = bank.n_points(k), bank.n_antipoints(k)
+        if points + antipoints == 0:
+            continue
+        xs, ys = bank.samples(k)
+        alike = np.all(np.abs(xs[:, at] - state[at]) < 0.5, axis=1)
+        rule = "network" if points and antipoints else "only points" if points else "no points"
+        lines.append(
+            f"  {labels.get(str(iri), str(iri))[:56]:<56} reads {float(reading[k]):.2f}"
+            f" ({rule}); points {points} ({int((alike & ys).sum())} alike),"
+            f" antipoints {antipoints} ({int((alike & ~ys).sum())} alike)"
+        )
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("source", type=Path, help="an Unlock run's emdb/lifelong/seed-N folder")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", default="1,100", help="comma-separated episode counts")
+    parser.add_argument("--path", default="go_to_key,pick_up", help="policies to walk")
+    parser.add_argument("--dims", default="carrying_key,door_locked", help="dimensions compared")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    for count in (int(c) for c in args.episodes.split(",")):
+        for line in probe(
+            args.source, args.seed, count, args.path.split(","), args.dims.split(",")
+        ):
+            print(line)
+
+
+if __name__ == "__main__":
+    main()
