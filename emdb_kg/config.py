@@ -118,6 +118,13 @@ class MethodConfig:
     C-Node of that policy, or never teaches it the states the other's covers;
     ``lifelong``'s ``explain``)."""
 
+    # --- transfer
+    hold_carried_inputs: bool = False
+    """In a memory carried into a new task, every class it brings reads (and learns from)
+    each state with the dimensions no sample of the old task varied in held at the value
+    they always had (:mod:`emdb_kg.perception.held`; ``lifelong``'s ``held``): what those
+    dimensions do in the new task taught these classes nothing."""
+
     # --- trials
     iterations_per_trial: int | None = None
     """A trial ends after this many iterations, or on the terminal reward (None: the
@@ -170,16 +177,18 @@ class MethodConfig:
 VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
 """The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
 
-LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain")
+LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain", "held")
 """Every mechanism ``lifelong`` adds to ``combined``: the value switches, ``chains``
-(top-down discovery's chains of any depth; ``combined`` keeps the paper's depth 1) and
+(top-down discovery's chains of any depth; ``combined`` keeps the paper's depth 1),
 ``explain`` (every rewarded goal explained: the point to the most active rewarded goal's
-C-Node, a C-Node for a rewarded goal the executed policy has none for)."""
+C-Node, a C-Node for a rewarded goal the executed policy has none for) and ``held`` (a
+carried memory's classes read what their old task never varied at its old value; only a
+run from a carried memory is changed by it)."""
 
 
 def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
     """``combined`` with ``mechanisms`` of ``lifelong``'s on (value switches, ``chains``,
-    ``explain``)."""
+    ``explain``, ``held``)."""
     switches = {m: True for m in mechanisms if m in VALUE_MECHANISMS}
     depth = None if "chains" in mechanisms else TopDownConfig().max_chain_depth
     return MethodConfig(
@@ -187,6 +196,7 @@ def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
         value=ValueConfig(**switches),
         internal_effectance=TopDownConfig(max_chain_depth=depth),
         explain_every_reward="explain" in mechanisms,
+        hold_carried_inputs="held" in mechanisms,
     )
 
 

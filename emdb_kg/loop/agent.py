@@ -731,12 +731,15 @@ class Agent:
     def adopt_memory(self, bank: dict[str, Any], *, iteration: int) -> None:
         """Carry over an earlier run's knowledge (its memory is ``self.ltm``) into a new task.
 
-        The classifiers come from ``bank``; what the internal policies know
+        The classifiers come from ``bank`` (with ``hold_carried_inputs``, reading what the
+        old task never varied at its old value); what the internal policies know
         (learned classes, effects already seen, effect goals already learned)
         is read from the graph and the classes' confidence. The lifelong
         iteration clock goes on from ``iteration``; trials count from 1.
         """
         self.bank.load_state_dict(bank)
+        if self.config.hold_carried_inputs:
+            self.bank.hold_unvaried_inputs()
         self.iteration = int(iteration)
         for policy in self.internal.values():
             policy.adopt(self)

@@ -120,7 +120,13 @@ co-rewarded goal's C-Node is the more active.
 estimated again from the new task's trials: the evidence starts empty and the carried
 links start at a prior of 0, so a carried mission whose meaning changed pulls through
 none of its old links until their sub-goals are reached in the new task; from then on
-the new task's evidence values them (above: on trust until the goal above rewards).
+the new task's evidence values them (above: on trust until the goal above rewards). The
+``lifelong`` preset also holds, for the classes the memory brings, every perceived
+dimension that no sample of the old task varied in at the value it always had
+(``held``, ``MethodConfig.hold_carried_inputs``, :mod:`emdb_kg.perception.held`): a class
+taught where the goal square's offsets always read 0 otherwise reads a new task's state
+by offsets it never learned, and a carried goal whose every point describes that state
+can read 0.00 there, stay unsatisfied and pull its sub-goals.
 """
 
 from __future__ import annotations

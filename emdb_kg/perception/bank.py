@@ -76,6 +76,7 @@ import torch
 
 from emdb_kg.errors import ConfigError
 from emdb_kg.perception.config import PerceptionConfig
+from emdb_kg.perception.held import HeldInputs, unvaried
 from emdb_kg.perception.model import ClassModel, grown, logit_of, make_model
 
 __all__ = ["ClassifierBank"]
@@ -433,6 +434,22 @@ class ClassifierBank:
             self._pending.add(k)
         return disagrees
 
+    def hold_unvaried_inputs(self) -> np.ndarray:
+        """From now on, every class the bank has reads, and learns from, each state with the
+        dimensions that no sample of any class ever varied in held at the value they always
+        had (:mod:`emdb_kg.perception.held`); classes added later read states as they are.
+        For a memory carried into a new task. Returns the (D,) mask of those dimensions."""
+        k = self._k
+        held, values = unvaried(
+            [self._buf_x[c][: int(self._buf_n[c])] for c in range(k)], self.config.input_dim
+        )
+        if held.any():
+            inner = self._model.inner if isinstance(self._model, HeldInputs) else self._model
+            self._model = HeldInputs(inner, held, values, k)
+            self._logit_cache = []  # their logits are another model's now
+            self._version += 1
+        return held
+
     def _push_history(self, k: int, hit: bool) -> None:
         history = self._histories[k]
         if len(history) == history.maxlen and history[0]:
@@ -653,6 +670,11 @@ class ClassifierBank:
             "pending": sorted(self._pending),
             "point_stores": [torch.from_numpy(p.points().copy()) for p in self._stores],
             "model": self._model.state_dict(),
+            **(
+                {"held_inputs": self._model.hold_state()}
+                if isinstance(self._model, HeldInputs)
+                else {}
+            ),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -665,7 +687,17 @@ class ClassifierBank:
         if PerceptionConfig(**saved) != self.config:
             raise ConfigError("the saved classifier bank was built with another PerceptionConfig")
         k = int(state["n_classes"])
+        if isinstance(self._model, HeldInputs):
+            self._model = self._model.inner
         self._model.load_state_dict(state["model"])
+        held = state.get("held_inputs")
+        if held is not None:
+            self._model = HeldInputs(
+                self._model,
+                np.asarray(held["held"], dtype=bool),
+                np.asarray(held["values"], dtype=np.float32),
+                int(held["n_held"]),
+            )
         if len(self._model) != k:
             raise ConfigError("the saved classifier bank's model holds another number of classes")
         self._k = 0
