@@ -8,7 +8,8 @@ hundred overlapping windows lies about two of them above the rate.
 
 For each run this measures that floor on the run itself. Its *null* is the run's own
 second half, resampled episode by episode (with replacement, an episode's success and
-steps together) to the run's full length, ``--samples`` times (seeded by ``--seed``): a
+steps together) to the run's full length, ``--samples`` times (seeded by ``--seed``, the
+folder's name and the run's, so a run's null is the same whichever folders come before): a
 run with the same late rate and spread that never changes. Per run it prints the test,
 the null's pass rate (how often such a run passes), and a p-value: the share of null runs
 whose last window lies at least as far below their best window, in success, as the run's
@@ -35,6 +36,7 @@ import argparse
 import csv
 import json
 import sys
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -154,6 +156,11 @@ def load(folder: Path, method: str) -> list[Run]:
     return runs
 
 
+def run_rng(seed: int, folder: Path, run: str) -> np.random.Generator:
+    """The generator of one run's null: from the seed, the folder's name and the run's."""
+    return np.random.default_rng([seed, zlib.crc32(f"{folder.name}/{run}".encode())])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("folders", nargs="+", type=Path)
@@ -161,7 +168,6 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    rng = np.random.default_rng(args.seed)
     for folder in args.folders:
         runs = load(folder, args.method)
         if not runs:
@@ -178,7 +184,7 @@ def main() -> None:
         print("|---|---|---|---|---|---|---|---|---|---|")
         expected, observed = 0.0, 0
         for run in runs:
-            got = assess(run, args.samples, rng)
+            got = assess(run, args.samples, run_rng(args.seed, folder, run.name))
             expected += float(got["null_pass"])
             observed += bool(got["passed"])
             print(

@@ -87,3 +87,16 @@ def test_the_trend_tells_a_decline_from_a_steady_run() -> None:
     slope, error = noise.trend(steady)
     assert abs(slope) < 3 * error
     assert noise.trend(np.ones(2)) == (0.0, 0.0)
+
+
+def test_a_runs_null_depends_on_its_names_not_on_the_folders_before_it() -> None:
+    """Each run draws its null from its own generator (the seed, its folder's name and its
+    own): the same names give the same draws, another run or another folder others."""
+    from pathlib import Path
+
+    first = noise.run_rng(0, Path("a/fruit"), "seed 1").random(4)
+    again = noise.run_rng(0, Path("b/fruit"), "seed 1").random(4)
+    assert first.tolist() == again.tolist()
+    assert first.tolist() != noise.run_rng(0, Path("a/fruit"), "seed 2").random(4).tolist()
+    assert first.tolist() != noise.run_rng(0, Path("a/taxi"), "seed 1").random(4).tolist()
+    assert first.tolist() != noise.run_rng(1, Path("a/fruit"), "seed 1").random(4).tolist()
