@@ -10,10 +10,13 @@ every goal whose class has samples:
 - the class's activation in the state reached (what the satisfied gate reads), and the
   rule behind it: a class with points and no antipoint reads the only-points constant,
   whatever the state; once it has both, the network decides;
-- its points and antipoints, and how many of its points came from states like the one
-  reached in the goal dimensions the probe names (``--dims``: the key carried, the door
-  locked), so a class that has points there and still reads 0 is one whose network
-  separates its old points from the new task's few antipoints by something else.
+- its points and antipoints, and how many of them came from states like the one reached
+  in the goal dimensions the probe names (``--dims``: the key carried, the door locked),
+  so a class that has points there and still reads 0 is one whose network separates its
+  old points from the new task's few antipoints by something else;
+- the antipoints the new task gave it in such states, by the learning rule that gave them
+  (the function that called ``ClassifierBank.add_sample``: ``_points`` for a C-Node whose
+  policy did not bring its goal, ``_update_goal_class`` for a goal's own class).
 
 The probe's runs are its own (the world built as ``make_world`` builds it, no budget
 meter), so their episodes are not the benchmark's, seed for seed; their success over the
@@ -26,6 +29,8 @@ results/benchmarks/unlock-as-doorkey/emdb/lifelong/seed-3``.
 from __future__ import annotations
 
 import argparse
+import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +39,7 @@ from rdflib.namespace import RDFS
 
 from emdb_kg.config import preset
 from emdb_kg.loop.agent import Agent
+from emdb_kg.perception.bank import ClassifierBank
 from emdb_kg.runs.experiments import run_one
 from emdb_kg.runs.worlds import make_world
 
@@ -41,30 +47,41 @@ WORLD = "minigrid:MiniGrid-DoorKey-5x5-v0"
 OPTIONS = {"objects": "key,door,goal"}
 
 
-def _agent_after(source: Path, seed: int, episodes: int) -> tuple[Agent, float]:
-    """The agent after ``episodes`` DoorKey episodes from ``source``'s memory, and their
-    success rate."""
+def _agent_after(
+    source: Path, seed: int, episodes: int
+) -> tuple[Agent, float, list[tuple[int, str, np.ndarray]]]:
+    """The agent after ``episodes`` DoorKey episodes from ``source``'s memory, their success
+    rate, and every antipoint the run gave: (class, the function that gave it, the state)."""
     grabbed: list[Agent] = []
+    given: list[tuple[int, str, np.ndarray]] = []
     world = make_world(WORLD, trials=episodes, options=OPTIONS)
-    original = Agent.run_trial
+    run_trial, add_sample = Agent.run_trial, ClassifierBank.add_sample
 
-    def run_trial(agent: Agent) -> object:
+    def grab(agent: Agent) -> object:
         if not grabbed:
             grabbed.append(agent)
-        return original(agent)
+        return run_trial(agent)
 
-    Agent.run_trial = run_trial  # type: ignore[method-assign,assignment]
+    def record(bank: ClassifierBank, k: int, x: object, label: bool, **kwargs: object) -> bool:
+        if not label:
+            caller = sys._getframe(1).f_code.co_name
+            given.append((int(k), caller, np.array(x, dtype=np.float32)))
+        return add_sample(bank, k, x, label, **kwargs)  # type: ignore[arg-type]
+
+    Agent.run_trial = grab  # type: ignore[method-assign,assignment]
+    ClassifierBank.add_sample = record  # type: ignore[method-assign,assignment]
     try:
         result = run_one(preset("lifelong"), seed, trials=episodes, world=world, from_memory=source)
     finally:
-        Agent.run_trial = original  # type: ignore[method-assign]
+        Agent.run_trial = run_trial  # type: ignore[method-assign]
+        ClassifierBank.add_sample = add_sample  # type: ignore[method-assign]
     success = sum(r.success for r in result.trials) / max(1, len(result.trials))
-    return grabbed[0], success
+    return grabbed[0], success, given
 
 
 def probe(source: Path, seed: int, episodes: int, path: list[str], dims: list[str]) -> list[str]:
     """The lines for one count of episodes (module docstring)."""
-    agent, success = _agent_after(source, seed, episodes)
+    agent, success, given = _agent_after(source, seed, episodes)
     world = agent.world
     names = list(world.policy_names)
     unknown = [p for p in path if p not in names]
@@ -91,10 +108,19 @@ def probe(source: Path, seed: int, episodes: int, path: list[str], dims: list[st
         xs, ys = bank.samples(k)
         alike = np.all(np.abs(xs[:, at] - state[at]) < 0.5, axis=1)
         rule = "network" if points and antipoints else "only points" if points else "no points"
+        by = Counter(
+            caller for c, caller, x in given if c == k and np.all(np.abs(x[at] - state[at]) < 0.5)
+        )
         lines.append(
             f"  {labels.get(str(iri), str(iri))[:56]:<56} reads {float(reading[k]):.2f}"
             f" ({rule}); points {points} ({int((alike & ys).sum())} alike),"
             f" antipoints {antipoints} ({int((alike & ~ys).sum())} alike)"
+            + (
+                "; given alike in the run by "
+                + ", ".join(f"{caller} {n}" for caller, n in sorted(by.items()))
+                if by
+                else ""
+            )
         )
     return lines
 
