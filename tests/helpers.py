@@ -1,8 +1,10 @@
 """Small builders the tests share: an agent in the fruit shop, by the world's registered name,
-a rollout of a plan through any world, and a bench script imported from its file."""
+a rollout of a plan through any world, a bench script imported from its file, and the
+digests of a folder's files (to show a reader left them as they were)."""
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import sys
 from pathlib import Path
@@ -52,3 +54,12 @@ def bench_module(name: str) -> ModuleType:
     sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
+
+
+def file_digests(folder: Path) -> dict[str, str]:
+    """Every file under ``folder`` (by its path there) and the SHA-256 of its bytes."""
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }

@@ -3,22 +3,13 @@ the twelve pick-up states and leaves the run's folder as it was."""
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 from emdb_kg.config import preset
 from emdb_kg.runs.experiments import run_one
-from tests.helpers import bench_module
+from tests.helpers import bench_module, file_digests
 
 taxi_pickup_probe = bench_module("taxi_pickup_probe")
-
-
-def _digests(folder: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
 
 
 def test_the_probe_reads_every_pick_up_state_and_writes_nothing(tmp_path: Path) -> None:
@@ -26,10 +17,10 @@ def test_the_probe_reads_every_pick_up_state_and_writes_nothing(tmp_path: Path) 
     landmarks, three destinations each), each naming the pick-up's activation; the run's
     files keep their bytes."""
     run_one(preset("lifelong"), 0, trials=30, world="taxi", folder=tmp_path, checkpoint_every=30)
-    before = _digests(tmp_path)
+    before = file_digests(tmp_path)
     lines = taxi_pickup_probe.probe(tmp_path)
     assert len(lines) == 12
     starts = {line.split(":")[0] for line in lines}
     assert starts == {f"passenger at {p}, to {d}" for p in "RGYB" for d in "RGYB" if p != d}
     assert all("pick_up " in line for line in lines)
-    assert _digests(tmp_path) == before
+    assert file_digests(tmp_path) == before

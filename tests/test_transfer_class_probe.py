@@ -4,23 +4,14 @@ memory's folder as it was."""
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 
 from emdb_kg.config import preset
 from emdb_kg.runs.experiments import run_one
 from emdb_kg.runs.worlds import make_world
-from tests.helpers import bench_module
+from tests.helpers import bench_module, file_digests
 
 transfer_class_probe = bench_module("transfer_class_probe")
-
-
-def _digests(folder: Path) -> dict[str, str]:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
 
 
 def test_the_probe_reads_every_goal_with_samples_and_writes_nothing(tmp_path: Path) -> None:
@@ -34,7 +25,7 @@ def test_the_probe_reads_every_goal_with_samples_and_writes_nothing(tmp_path: Pa
     result = run_one(
         preset("lifelong"), 0, trials=40, world=world, folder=tmp_path, checkpoint_every=40
     )
-    before = _digests(tmp_path)
+    before = file_digests(tmp_path)
     lines = transfer_class_probe.probe(
         tmp_path, 0, 2, ["go_to_key", "pick_up"], ["carrying_key", "door_locked"]
     )
@@ -44,4 +35,4 @@ def test_the_probe_reads_every_goal_with_samples_and_writes_nothing(tmp_path: Pa
     assert goals and all(" reads " in line for line in goals)
     assert all(rule in line for line in goals for rule in ("points", "antipoints"))
     assert len(goals) <= len(result.memory.query("goals"))
-    assert _digests(tmp_path) == before
+    assert file_digests(tmp_path) == before
