@@ -436,8 +436,8 @@ class ClassifierBank:
 
     def hold_unvaried_inputs(self) -> np.ndarray:
         """From now on, every class the bank has reads, and learns from, each state with the
-        dimensions that no sample of any class ever varied in held at the value they always
-        had (:mod:`emdb_kg.perception.held`); classes added later read states as they are.
+        dimensions that no sample in any class's FIFO varies in held at the value they all
+        have (:mod:`emdb_kg.perception.held`); classes added later read states as they are.
         For a memory carried into a new task. Returns the (D,) mask of those dimensions."""
         k = self._k
         held, values = unvaried(

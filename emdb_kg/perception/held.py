@@ -13,7 +13,9 @@ their old value; the classes made in the new task read the states as they are.
 around the bank's own: the classes below ``n_held`` (the bank's classes when it was
 carried: a bank numbers its classes in the order they came) see held states, the others
 the states given. A class's logit is still the same bits whichever others are evaluated
-with it, as the bank's cache needs.
+with it, as the bank's cache needs. The samples that decide what is held are those the
+classes' FIFOs hold when the memory is carried (the last 400 of each class), and a held
+class's parameters (``class_parameters``) are those of a network that reads held states.
 """
 
 from __future__ import annotations
