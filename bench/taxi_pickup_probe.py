@@ -49,8 +49,7 @@ def probe(folder: Path) -> list[str]:
             if destination == passenger:
                 continue
             row, col = taxi.locs[passenger]
-            agent.state = world.perceive(taxi.encode(row, col, passenger, destination))  # type: ignore[attr-defined]
-            agent._perceived += 1  # a new state: the caches read it afresh
+            agent.perceive(world.perceive(taxi.encode(row, col, passenger, destination)))  # type: ignore[attr-defined]
             agent.skipped.clear()
             acts = agent.policy_activations()
             classes = agent.class_activations()

@@ -361,7 +361,10 @@ class Agent:
         needed[view.goal_class[goals > self.config.activation_threshold]] = True
         return needed
 
-    def _perceive(self, perception: np.ndarray) -> None:
+    def perceive(self, perception: np.ndarray) -> None:
+        """Take ``perception`` as the current state (a step's or a reset's; a probe's, to
+        read the agent in a state of its choosing): what depends on the state is read
+        afresh."""
         self.state = perception
         self._perceived += 1
 
@@ -593,7 +596,7 @@ class Agent:
         self.trial += 1
         start = reset_world(self.world, self.trial, missions=self._pursued)
         self.phase = start.phase
-        self._perceive(start.perception)
+        self.perceive(start.perception)
         self._truncated = False
         self.skipped.clear()  # the reset changed the perception: every policy is worth a try
         for mission, drive in self.drives.items():
@@ -621,7 +624,7 @@ class Agent:
         index = self.domain_index.get(step.executed)
         if index is not None:
             outcome = step_world(self.world, index, trial=self.trial, iteration=self.iteration)
-            self._perceive(outcome.perception)
+            self.perceive(outcome.perception)
             step.after = self.state
             # the classes of the goals before the step (the mask they gave): what learning
             # reads, and what the next iteration reads here unless a goal's activation
