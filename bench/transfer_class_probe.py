@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from collections import Counter
 from pathlib import Path
 
@@ -40,7 +41,8 @@ from rdflib.namespace import RDFS
 from emdb_kg.config import preset
 from emdb_kg.loop.agent import Agent
 from emdb_kg.perception.bank import ClassifierBank
-from emdb_kg.runs.experiments import run_one
+from emdb_kg.runs.checkpoint import latest_checkpoint
+from emdb_kg.runs.experiments import agent_at, run_one
 from emdb_kg.runs.worlds import make_world
 
 WORLD = "minigrid:MiniGrid-DoorKey-5x5-v0"
@@ -50,17 +52,11 @@ OPTIONS = {"objects": "key,door,goal"}
 def _agent_after(
     source: Path, seed: int, episodes: int
 ) -> tuple[Agent, float, list[tuple[int, str, np.ndarray]]]:
-    """The agent after ``episodes`` DoorKey episodes from ``source``'s memory, their success
+    """The agent after ``episodes`` DoorKey episodes from ``source``'s memory (read back from
+    the run's last checkpoint, in a folder of its own that is removed after), their success
     rate, and every antipoint the run gave: (class, the function that gave it, the state)."""
-    grabbed: list[Agent] = []
     given: list[tuple[int, str, np.ndarray]] = []
-    world = make_world(WORLD, trials=episodes, options=OPTIONS)
-    run_trial, add_sample = Agent.run_trial, ClassifierBank.add_sample
-
-    def grab(agent: Agent) -> object:
-        if not grabbed:
-            grabbed.append(agent)
-        return run_trial(agent)
+    add_sample = ClassifierBank.add_sample
 
     def record(bank: ClassifierBank, k: int, x: object, label: bool, **kwargs: object) -> bool:
         if not label:
@@ -68,15 +64,26 @@ def _agent_after(
             given.append((int(k), caller, np.array(x, dtype=np.float32)))
         return add_sample(bank, k, x, label, **kwargs)  # type: ignore[arg-type]
 
-    Agent.run_trial = grab  # type: ignore[method-assign,assignment]
-    ClassifierBank.add_sample = record  # type: ignore[method-assign,assignment]
-    try:
-        result = run_one(preset("lifelong"), seed, trials=episodes, world=world, from_memory=source)
-    finally:
-        Agent.run_trial = run_trial  # type: ignore[method-assign]
-        ClassifierBank.add_sample = add_sample  # type: ignore[method-assign]
+    world = make_world(WORLD, trials=episodes + 1, options=OPTIONS)
+    with tempfile.TemporaryDirectory() as folder:
+        ClassifierBank.add_sample = record  # type: ignore[method-assign,assignment]
+        try:
+            result = run_one(
+                preset("lifelong"),
+                seed,
+                trials=episodes,
+                world=world,
+                from_memory=source,
+                folder=folder,
+                checkpoint_every=episodes,
+            )
+        finally:
+            ClassifierBank.add_sample = add_sample  # type: ignore[method-assign]
+        checkpoint = latest_checkpoint(folder)
+        assert checkpoint is not None, "a run with checkpoint_every writes one at its end"
+        agent = agent_at(checkpoint, world)
     success = sum(r.success for r in result.trials) / max(1, len(result.trials))
-    return grabbed[0], success, given
+    return agent, success, given
 
 
 def probe(source: Path, seed: int, episodes: int, path: list[str], dims: list[str]) -> list[str]:
@@ -91,7 +98,7 @@ def probe(source: Path, seed: int, episodes: int, path: list[str], dims: list[st
     at = [perception.index(d) for d in dims]
     agent.start_trial()
     for policy in path:
-        agent._perceive(world.step(names.index(policy)).perception)
+        agent.perceive(world.step(names.index(policy)).perception)
     state = np.asarray(agent.state, dtype=np.float32)
     bank, view = agent.bank, agent.view
     labels = {str(s): str(o) for s, o in agent.ltm.graph.subject_objects(RDFS.label)}
