@@ -103,7 +103,7 @@ class _TrainingClock:
         ClassifierBank.train_pending = self._original  # type: ignore[method-assign]
 
 
-def _held(result: Any) -> dict[str, int]:
+def _memory_size(result: Any) -> dict[str, int]:
     """What a run's memory holds at its end: goals, C-Nodes and perceptual classes."""
     counts = {
         str(row["class"]).rsplit("#", 1)[-1]: int(row["count"])
@@ -118,7 +118,7 @@ def _held(result: Any) -> dict[str, int]:
 
 def _timed(method: str, world_name: str, trials: int) -> dict[str, float]:
     """CPU seconds of the run, of the world within it and of the training within it, the
-    iterations, and what the memory holds at the end (:func:`_held`)."""
+    iterations, and what the memory holds at the end (:func:`_memory_size`)."""
     world = _TimedWorld(make_world(world_name, trials=trials))
     # the earlier runs' garbage (their memories' object graphs) is collected now, not by
     # a collection that happens to fall inside this run: runs of one seed allocate alike,
@@ -134,7 +134,7 @@ def _timed(method: str, world_name: str, trials: int) -> dict[str, float]:
         "training": training.seconds,
         "events": training.events,
         "iterations": sum(r.iterations for r in result.trials),
-        **_held(result),
+        **_memory_size(result),
     }
 
 
