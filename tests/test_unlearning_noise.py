@@ -3,7 +3,11 @@ the report's test, and its null tells a run that never changes from one that fel
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -92,11 +96,37 @@ def test_the_trend_tells_a_decline_from_a_steady_run() -> None:
 def test_a_runs_null_depends_on_its_names_not_on_the_folders_before_it() -> None:
     """Each run draws its null from its own generator (the seed, its folder's name and its
     own): the same names give the same draws, another run or another folder others."""
-    from pathlib import Path
-
     first = noise.run_rng(0, Path("a/fruit"), "seed 1").random(4)
     again = noise.run_rng(0, Path("b/fruit"), "seed 1").random(4)
     assert first.tolist() == again.tolist()
     assert first.tolist() != noise.run_rng(0, Path("a/fruit"), "seed 2").random(4).tolist()
     assert first.tolist() != noise.run_rng(0, Path("a/taxi"), "seed 1").random(4).tolist()
     assert first.tolist() != noise.run_rng(1, Path("a/fruit"), "seed 1").random(4).tolist()
+
+
+def test_a_folders_rows_are_the_same_alone_and_after_another_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The script over a folder alone prints that folder's rows as it prints them after
+    another folder's (one generator for the whole invocation drew the second folder's
+    nulls from where the first left it)."""
+    rng = np.random.default_rng(3)
+    for world in ("fruit", "taxi"):
+        for seed in range(2):
+            run = tmp_path / world / "lifelong" / f"seed-{seed}"
+            run.mkdir(parents=True)
+            success = (rng.random(400) < 0.9).astype(int)
+            lines = ["success,iterations"] + [f"{s},{20 - 10 * s}" for s in success]
+            (run / "trials.csv").write_text("\n".join(lines) + "\n")
+
+    def rows_of(*folders: str) -> list[str]:
+        argv = ["unlearning_noise.py", "--samples", "200", *(str(tmp_path / f) for f in folders)]
+        monkeypatch.setattr(sys, "argv", argv)
+        noise.main()
+        out = capsys.readouterr().out
+        section = out[out.index(f"### {tmp_path / 'taxi'}") :]
+        return [line for line in section.splitlines() if line.startswith("| seed")]
+
+    alone = rows_of("taxi")
+    assert len(alone) == 2
+    assert rows_of("fruit", "taxi") == alone
