@@ -69,7 +69,9 @@ Success; the env's truncation (``max_steps`` primitive steps); or
 ``--world-option macros=go_to_key,pick_up,go_to_door,toggle,go_to_goal``, and
 ``--world-option objects=key,door,goal`` to perceive (and offer the macros of)
 object kinds the env may lack, so that tasks share one perception and one set
-of policies and a memory can pass from one to the next (Unlock, then DoorKey);
+of policies and a memory can pass from one to the next (Unlock, then DoorKey),
+and ``--world-option extent=11x6`` to measure positions and offsets against one
+grid's size, so that tasks of different sizes also read a cell's step alike;
 ``MiniGridWorld(env_id, actions=..., macros=..., objects=..., trial_length=...,
 **make_kwargs)`` from Python. :meth:`MiniGridWorld.optimum` is the fewest policy steps to success
 from the reset state (breadth-first search over the world's policies on a copy
@@ -339,6 +341,11 @@ class MiniGridWorld:
             ``dx = dy = 0`` and its macros do nothing.
         trial_length: policy steps per trial at most (default: 20 macro steps,
             or the env's ``max_steps`` with primitive actions).
+        extent: the (width, height) of grid that positions and offsets are measured
+            against (default: the env's own grid). Two tasks of different sizes perceive
+            a cell's step alike only with one extent (Unlock's 11 x 6 for Unlock and
+            DoorKey-5x5: a door one cell to the right reads ``door_dx`` 0.55 in Unlock,
+            0.625 in DoorKey-5x5 by its own grid); it must hold the env's grid.
         kwargs: passed to ``gymnasium.make`` with an id.
     """
 
@@ -350,6 +357,7 @@ class MiniGridWorld:
         macros: Sequence[str] | None = None,
         objects: Sequence[str] | None = None,
         trial_length: int | None = None,
+        extent: tuple[int, int] | None = None,
         **kwargs: Any,
     ) -> None:
         if actions not in ACTION_MODES:
@@ -374,6 +382,13 @@ class MiniGridWorld:
         self.kinds = self.present if objects is None else tuple(k for k in OBJECTS if k in objects)
         """The object kinds perceived (and acted on by the macros)."""
         self.size = (int(grid.width), int(grid.height))
+        self.extent = self.size if extent is None else (int(extent[0]), int(extent[1]))
+        """The grid positions and offsets are measured against (``extent``)."""
+        if self.extent[0] < self.size[0] or self.extent[1] < self.size[1]:
+            raise ConfigError(
+                f"extent {self.extent[0]}x{self.extent[1]} does not hold the env's grid "
+                f"{self.size[0]}x{self.size[1]}"
+            )
         usable = tuple(m for m in MACROS if _NEEDS[m] in self.kinds)
         if macros is not None:
             unknown = [m for m in macros if m not in usable]
@@ -410,7 +425,7 @@ class MiniGridWorld:
 
     def _perceive(self) -> np.ndarray:
         env: Any = self.env.unwrapped
-        width, height = self.size
+        width, height = self.extent
         x, y = _position(env)
         values = {
             "agent_x": x / (width - 1),
@@ -520,7 +535,7 @@ class MiniGridWorld:
         """Named truths about each perceived state (rows of ``points``), as boolean arrays."""
         x = np.atleast_2d(np.asarray(points, dtype=np.float64))
         index = self._index
-        width, height = self.size
+        width, height = self.extent
         out: dict[str, np.ndarray] = {}
         direction = np.rint(x[:, index["agent_dir"]] * 3).astype(int) % 4
         step = np.array(_DIRECTIONS)[direction]
@@ -582,14 +597,24 @@ def make_minigrid_world(
     actions: str = "macro",
     macros: str | None = None,
     objects: str | None = None,
+    extent: str | None = None,
 ) -> MiniGridWorld:
     """The registered world ``minigrid:ENV_ID``; options ``actions=primitive``,
-    ``macros=go_to_key,pick_up,...`` (a subset of the macro policies) and
-    ``objects=key,door,goal`` (the object kinds perceived)."""
+    ``macros=go_to_key,pick_up,...`` (a subset of the macro policies),
+    ``objects=key,door,goal`` (the object kinds perceived) and ``extent=11x6`` (the
+    grid positions and offsets are measured against)."""
     if not arg:
         raise ConfigError("name the env: --world minigrid:MiniGrid-DoorKey-5x5-v0")
 
     def listed(text: str | None) -> list[str] | None:
         return None if text is None else [m.strip() for m in text.split(",") if m.strip()]
 
-    return MiniGridWorld(arg, actions=actions, macros=listed(macros), objects=listed(objects))
+    size = None
+    if extent is not None:
+        width, _, height = extent.lower().partition("x")
+        if not (width.strip().isdigit() and height.strip().isdigit()):
+            raise ConfigError(f"extent is WIDTHxHEIGHT in cells (11x6), not {extent!r}")
+        size = (int(width), int(height))
+    return MiniGridWorld(
+        arg, actions=actions, macros=listed(macros), objects=listed(objects), extent=size
+    )

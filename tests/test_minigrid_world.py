@@ -258,6 +258,45 @@ def test_tasks_with_the_same_objects_perceive_and_act_alike() -> None:
         make_minigrid_world(DOORKEY, trials=1, objects="key,lava")
 
 
+def test_one_extent_makes_a_cells_step_read_alike_in_tasks_of_two_sizes() -> None:
+    """By its own grid, the door one cell from the agent reads another offset in Unlock
+    (11 x 6) than in DoorKey-5x5; measured against one extent, it reads the same, and the
+    facts read from the states (facing the door) stay true in both."""
+
+    def facing_door(world: MiniGridWorld) -> np.ndarray:
+        world.seed(np.random.SeedSequence(1))
+        world.reset(1, missions=ALL)
+        world.step(world.policy_names.index("go_to_key"))
+        world.step(world.policy_names.index("pick_up"))
+        state = world.step(world.policy_names.index("go_to_door")).perception
+        assert world.facts(state[None])["facing_door"][0]
+        return state
+
+    def door_offset(world: MiniGridWorld, state: np.ndarray) -> float:
+        names = world.perception_names
+        dx, dy = (float(state[names.index(n)]) - 0.5 for n in ("door_dx", "door_dy"))
+        return max(abs(dx), abs(dy))  # the door lies one cell along one axis
+
+    own = {
+        spec: make_minigrid_world(spec, trials=1, objects="key,door,goal")
+        for spec in ("MiniGrid-Unlock-v0", DOORKEY)
+    }
+    shared = {
+        spec: make_minigrid_world(spec, trials=1, objects="key,door,goal", extent="11x6")
+        for spec in own
+    }
+    by_own = {spec: door_offset(w, facing_door(w)) for spec, w in own.items()}
+    by_shared = {spec: door_offset(w, facing_door(w)) for spec, w in shared.items()}
+    assert by_own[DOORKEY] == pytest.approx(1 / 8)
+    assert by_own["MiniGrid-Unlock-v0"] in (pytest.approx(1 / 20), pytest.approx(1 / 10))
+    assert by_shared[DOORKEY] == pytest.approx(by_shared["MiniGrid-Unlock-v0"])
+    assert shared[DOORKEY].size == (5, 5) and shared[DOORKEY].extent == (11, 6)
+    with pytest.raises(ConfigError, match="does not hold the env's grid"):
+        make_minigrid_world("MiniGrid-Unlock-v0", trials=1, extent="5x5")
+    with pytest.raises(ConfigError, match="WIDTHxHEIGHT"):
+        make_minigrid_world(DOORKEY, trials=1, extent="big")
+
+
 def test_a_memory_passes_to_a_task_that_perceives_alike(tmp_path: Path) -> None:
     """A memory learned in Unlock starts DoorKey when both perceive the same objects; from
     a world that perceives otherwise it is refused in one line."""
