@@ -50,7 +50,7 @@ OPTIONS = {"objects": "key,door,goal"}
 
 
 def _agent_after(
-    source: Path, seed: int, episodes: int
+    source: Path, seed: int, episodes: int, options: dict[str, str]
 ) -> tuple[Agent, float, list[tuple[int, str, np.ndarray]]]:
     """The agent after ``episodes`` DoorKey episodes from ``source``'s memory (read back from
     the run's last checkpoint, in a folder of its own that is removed after), their success
@@ -64,7 +64,7 @@ def _agent_after(
             given.append((int(k), caller, np.array(x, dtype=np.float32)))
         return add_sample(bank, k, x, label, **kwargs)  # type: ignore[arg-type]
 
-    world = make_world(WORLD, trials=episodes + 1, options=OPTIONS)
+    world = make_world(WORLD, trials=episodes + 1, options=options)
     with tempfile.TemporaryDirectory() as folder:
         ClassifierBank.add_sample = record  # type: ignore[method-assign,assignment]
         try:
@@ -86,9 +86,17 @@ def _agent_after(
     return agent, success, given
 
 
-def probe(source: Path, seed: int, episodes: int, path: list[str], dims: list[str]) -> list[str]:
-    """The lines for one count of episodes (module docstring)."""
-    agent, success, given = _agent_after(source, seed, episodes)
+def probe(
+    source: Path,
+    seed: int,
+    episodes: int,
+    path: list[str],
+    dims: list[str],
+    options: dict[str, str] | None = None,
+) -> list[str]:
+    """The lines for one count of episodes (module docstring); ``options``: the world's
+    (default: DoorKey's objects, as the transfer benchmark sees them)."""
+    agent, success, given = _agent_after(source, seed, episodes, options or OPTIONS)
     world = agent.world
     names = list(world.policy_names)
     unknown = [p for p in path if p not in names]
@@ -139,11 +147,13 @@ def main() -> None:
     parser.add_argument("--episodes", default="1,100", help="comma-separated episode counts")
     parser.add_argument("--path", default="go_to_key,pick_up", help="policies to walk")
     parser.add_argument("--dims", default="carrying_key,door_locked", help="dimensions compared")
+    parser.add_argument("--extent", help="DoorKey's extent option (11x6: Unlock's grid)")
     args = parser.parse_args()
+    options = dict(OPTIONS) | ({"extent": args.extent} if args.extent else {})
     torch.set_num_threads(1)
     for count in (int(c) for c in args.episodes.split(",")):
         for line in probe(
-            args.source, args.seed, count, args.path.split(","), args.dims.split(",")
+            args.source, args.seed, count, args.path.split(","), args.dims.split(","), options
         ):
             print(line)
 
