@@ -1,0 +1,127 @@
+"""What pulls a policy in a transfer run: the goal behind each choice of it, and that
+goal's source of activation.
+
+Starts DoorKey-5x5 (DoorKey's objects, as the transfer benchmark sees it) from a run's
+memory (``FROM``, an ``emdb/lifelong/seed-N`` folder of an Unlock benchmark) and runs
+``--episodes`` episodes of ``lifelong`` with ``--seed``. Every time the agent chooses
+``--policy`` (default ``drop``, the half of the pick-up-and-drop loop that traps the
+transfer's failing runs), it takes, among that policy's C-Nodes, the one most active by
+the valued goal activations the choice was made by (``Agent.valued_goal_activations``), and
+counts:
+
+- that C-Node's goal (or none: the policy has no C-Node yet, and the softmax over every
+  policy chose it);
+- where that goal's activation came from: the upstream goal whose link carries the most
+  (its activation times the link's attenuation and value), or its drive or floor.
+
+The counts show whether a loop is pulled by a carried goal that stays unsatisfied where
+it holds (its class misreading the new task), or by something else.
+
+Run: ``python bench/transfer_choice_pull.py --seed 6 --episodes 100
+results/benchmarks/unlock-as-doorkey/emdb/lifelong/seed-6``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import torch
+from rdflib import URIRef
+from rdflib.namespace import RDFS
+
+from emdb_kg.config import preset
+from emdb_kg.loop.agent import Agent
+from emdb_kg.runs.experiments import run_one
+from emdb_kg.runs.worlds import make_world
+
+WORLD = "minigrid:MiniGrid-DoorKey-5x5-v0"
+OPTIONS = {"objects": "key,door,goal"}
+NONE = "by no C-Node: the policy has none"
+
+
+def _source_of(agent: Agent, g: int, valued: np.ndarray) -> str:
+    """Where goal ``g``'s valued activation comes from: the upstream goal whose link carries
+    it (its label: the link's attenuation x value x that goal's activation), or "its drive,
+    floor or a measured link" when no graph link carries as much."""
+    values = agent.values
+    factors = values.link_factors(agent) if values is not None else None
+    view = agent.view
+    carried = [
+        (attenuation * (1.0 if factors is None else factors[g][i]) * float(valued[parent]), parent)
+        for i, (parent, attenuation) in enumerate(view.goal_parents[g])
+    ]
+    if carried:
+        most, parent = max(carried)
+        if most > 0.0 and most >= float(valued[g]) - 1e-12:
+            return _label(agent, view.goals[parent])
+    return "its drive, floor or a measured link"
+
+
+def _label(agent: Agent, iri: URIRef) -> str:
+    return str(agent.ltm.graph.value(iri, RDFS.label))
+
+
+def pull(
+    source: Path, seed: int, episodes: int, policy: str, options: dict[str, str] | None = None
+) -> list[str]:
+    """The lines for one run (module docstring)."""
+    goals: Counter[str] = Counter()
+    sources: Counter[tuple[str, str]] = Counter()
+    choices: Counter[str] = Counter()
+    select = Agent.select_policy
+
+    def counted(agent: Agent, acts: dict[str, float]) -> str:
+        chosen = select(agent, acts)
+        choices[chosen] += 1
+        if chosen != policy or chosen not in agent.domain:
+            return chosen
+        view = agent.view
+        mine = np.flatnonzero(view.cnode_policy == agent.domain.index(policy))
+        if not len(mine):
+            goals[NONE] += 1
+            return chosen
+        valued = agent.valued_goal_activations(agent._classes)
+        act = valued[view.cnode_goal[mine]] * agent._classes[view.cnode_class[mine]]
+        g = int(view.cnode_goal[mine[int(np.argmax(act))]])
+        label = _label(agent, view.goals[g])
+        goals[label] += 1
+        sources[(label, _source_of(agent, g, valued))] += 1
+        return chosen
+
+    world = make_world(WORLD, trials=episodes, options=options or OPTIONS)
+    Agent.select_policy = counted  # type: ignore[method-assign,assignment]
+    try:
+        result = run_one(preset("lifelong"), seed, trials=episodes, world=world, from_memory=source)
+    finally:
+        Agent.select_policy = select  # type: ignore[method-assign]
+    success = sum(r.success for r in result.trials) / max(1, len(result.trials))
+    total = sum(choices.values())
+    lines = [
+        f"{episodes} DoorKey episodes (success {success:.2f}): {choices[policy]} of {total}"
+        f" choices are {policy}",
+    ]
+    lines += [
+        f"  {label if label == NONE else 'by the C-Node of ' + label}: {n}"
+        for label, n in goals.most_common()
+    ]
+    lines += [f"  {goal} <- {via}: {n}" for (goal, via), n in sources.most_common()]
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("source", type=Path, help="an Unlock run's emdb/lifelong/seed-N folder")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--policy", default="drop")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    for line in pull(args.source, args.seed, args.episodes, args.policy):
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
