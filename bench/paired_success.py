@@ -17,9 +17,10 @@ r/old/transfer-doorkey-0,r/old/transfer-doorkey-10``.
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 from pathlib import Path
+
+from emdb_kg.runs.benchmark import read_episodes
 
 WINDOW = 100
 LOW = 0.85
@@ -31,8 +32,7 @@ def successes(folders: list[Path], method: str) -> dict[int, tuple[float, float]
     for folder in folders:
         for path in sorted((folder / "episodes").glob(f"{method}-seed*.csv")):
             seed = int(path.stem.rsplit("seed", 1)[1])
-            with path.open(encoding="utf-8", newline="") as handle:
-                won = [float(row["success"]) for row in csv.DictReader(handle)]
+            won = [float(e.success) for e in read_episodes(path, method, seed).episodes]
             if not won:
                 continue
             first, last = won[:WINDOW], won[-WINDOW:]

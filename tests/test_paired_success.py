@@ -14,7 +14,11 @@ paired_success = bench_module("paired_success")
 
 def _episodes(folder: Path, seed: int, won: list[int], method: str = "lifelong") -> None:
     (folder / "episodes").mkdir(parents=True, exist_ok=True)
-    rows = ["episode,success"] + [f"{i + 1},{w}" for i, w in enumerate(won)]
+    header = (
+        "episode,primitive_steps,policy_steps,success,optimum,optimum_primitive,"
+        "spent,idle_steps,uses"
+    )
+    rows = [header] + [f"{i + 1},5,3,{w},3,5,3,0,0:3" for i, w in enumerate(won)]
     (folder / "episodes" / f"{method}-seed{seed}.csv").write_text("\n".join(rows) + "\n")
 
 
