@@ -44,20 +44,20 @@ NONE = "by no C-Node: the policy has none"
 
 def _source_of(agent: Agent, g: int, valued: np.ndarray) -> str:
     """Where goal ``g``'s valued activation comes from: the upstream goal whose link carries
-    it (its label: the link's attenuation x value x that goal's activation), or "its drive,
-    floor or a measured link" when no graph link carries as much."""
+    it, by the weights the valued walk used (``Agent._walk_links``: attenuation x value,
+    and the measured links' attenuation x share), its label, or "its drive or floor" when
+    no link carries as much."""
     values = agent.values
-    factors = values.link_factors(agent) if values is not None else None
-    view = agent.view
-    carried = [
-        (attenuation * (1.0 if factors is None else factors[g][i]) * float(valued[parent]), parent)
-        for i, (parent, attenuation) in enumerate(view.goal_parents[g])
-    ]
+    assert values is not None, "the lifelong method values its links"
+    links, measured = agent._walk_links(values.link_factors(agent), values.handoffs(agent))
+    carried = [(w * float(valued[up]), up, "") for up, w in links[g]]
+    if measured is not None:
+        carried += [(w * float(valued[up]), up, " (measured)") for up, w in measured[g]]
     if carried:
-        most, parent = max(carried)
-        if most > 0.0 and most >= float(valued[g]) - 1e-12:
-            return _label(agent, view.goals[parent])
-    return "its drive, floor or a measured link"
+        most, up, kind = max(carried)
+        if most > 0.0 and most >= float(valued[g]):
+            return _label(agent, agent.view.goals[up]) + kind
+    return "its drive or floor"
 
 
 def _label(agent: Agent, iri: URIRef) -> str:
