@@ -71,10 +71,11 @@ class HeldInputs:
         carried = picked < self.n_held
         if not carried.any():
             return self.inner.logits(states, indices)
+        if carried.all():
+            return self.inner.logits(self._held_states(states), indices)
         out = np.empty((len(picked), len(states)), dtype=np.float32)
         out[carried] = self.inner.logits(self._held_states(states), picked[carried])
-        if not carried.all():
-            out[~carried] = self.inner.logits(states, picked[~carried])
+        out[~carried] = self.inner.logits(states, picked[~carried])
         return out
 
     def train(
