@@ -125,6 +125,16 @@ class MethodConfig:
     they always had (:mod:`emdb_kg.perception.held`; ``lifelong``'s ``held``): what those
     dimensions do in the new task taught these classes nothing."""
 
+    keep_carried_meanings: bool = False
+    """In a memory carried into a new task, every top-down goal keeps the meaning it was
+    carried with: a copy of its P-Node's class as carried becomes the goal's own class,
+    which no longer learns, while the P-Node's class goes on learning where its C-Node
+    applies in the new task (``lifelong``'s ``meaning``). A top-down goal reads its
+    P-Node's class, so without it a C-Node that fails in the new task (its goal's class
+    misreading the new task) narrows the goal above it too: a carried goal "key carried"
+    then no longer reads itself reached with the key in hand and pulls the sub-goal
+    before it, reached by dropping the key (``docs/results/transfer-screens/``)."""
+
     # --- trials
     iterations_per_trial: int | None = None
     """A trial ends after this many iterations, or on the terminal reward (None: the
@@ -177,18 +187,19 @@ class MethodConfig:
 VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
 """The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
 
-LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain", "held")
+LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain", "held", "meaning")
 """Every mechanism ``lifelong`` adds to ``combined``: the value switches, ``chains``
 (top-down discovery's chains of any depth; ``combined`` keeps the paper's depth 1),
 ``explain`` (every rewarded goal explained: the point to the most active rewarded goal's
-C-Node, a C-Node for a rewarded goal the executed policy has none for) and ``held`` (a
-carried memory's classes read what their old task never varied at its old value; only a
-run from a carried memory is changed by it)."""
+C-Node, a C-Node for a rewarded goal the executed policy has none for), ``held`` (a
+carried memory's classes read what their old task never varied at its old value) and
+``meaning`` (a carried memory's top-down goals keep the class they were carried with);
+only a run from a carried memory is changed by the last two."""
 
 
 def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
     """``combined`` with ``mechanisms`` of ``lifelong``'s on (value switches, ``chains``,
-    ``explain``, ``held``)."""
+    ``explain``, ``held``, ``meaning``)."""
     switches = {m: True for m in mechanisms if m in VALUE_MECHANISMS}
     depth = None if "chains" in mechanisms else TopDownConfig().max_chain_depth
     return MethodConfig(
@@ -197,6 +208,7 @@ def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
         internal_effectance=TopDownConfig(max_chain_depth=depth),
         explain_every_reward="explain" in mechanisms,
         hold_carried_inputs="held" in mechanisms,
+        keep_carried_meanings="meaning" in mechanisms,
     )
 
 

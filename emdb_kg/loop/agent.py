@@ -734,13 +734,17 @@ class Agent:
     def adopt_memory(self, bank: dict[str, Any], *, iteration: int) -> None:
         """Carry over an earlier run's knowledge (its memory is ``self.ltm``) into a new task.
 
-        The classifiers come from ``bank`` (with ``hold_carried_inputs``, reading what the
-        old task never varied at its old value); what the internal policies know
+        The classifiers come from ``bank`` (with ``keep_carried_meanings``, each top-down
+        goal gets a copy of its P-Node's class as its own; with ``hold_carried_inputs``, the
+        carried classes read what the old task never varied at its old value); what the
+        internal policies know
         (learned classes, effects already seen, effect goals already learned)
         is read from the graph and the classes' confidence. The lifelong
         iteration clock goes on from ``iteration``; trials count from 1.
         """
         self.bank.load_state_dict(bank)
+        if self.config.keep_carried_meanings:  # before holding: the copies are carried classes
+            self._keep_goal_meanings()
         if self.config.hold_carried_inputs:
             self.bank.hold_unvaried_inputs()
         self.iteration = int(iteration)
@@ -748,6 +752,21 @@ class Agent:
             policy.adopt(self)
         if self.values is not None:
             self.values.adopt(self)
+
+    def _keep_goal_meanings(self) -> None:
+        """Every top-down goal of the carried memory gets a copy of its P-Node's class as its
+        own (``MethodConfig.keep_carried_meanings``)."""
+        self.refresh_view()
+        view = self.view
+        kept = [
+            (view.goals[g], self.bank.copy_class(int(view.pnode_class[p])))
+            for g, p in enumerate(view.goal_derived)
+            if p is not None and not view.goal_own_class[g]
+        ]
+        with self.ltm.batch():
+            for goal, k in kept:
+                self.ltm.set_class_index(goal, k)
+        self.refresh_view()
 
     def finish(self) -> None:
         """Write every perceptual class's current confidence into the memory, as one batch."""

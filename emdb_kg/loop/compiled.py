@@ -108,7 +108,7 @@ def compile_memory(ltm: LongTermMemory, policies: list[str]) -> MemoryView:
     ]
     classes = own.copy()
     for g, p in enumerate(view.goal_derived):
-        if p is not None:
+        if p is not None and own[g] < 0:  # a goal's own class (a kept meaning) comes first
             classes[g] = view.pnode_class[p]
     if np.any(classes < 0):
         bad = view.goals[int(np.flatnonzero(classes < 0)[0])]

@@ -7,7 +7,9 @@ The learning stage of the paper's section 2, with the reference's rules:
    environment-effect goal when its value jumped again; a top-down goal when
    its P-Node's activation rose by more than 0.5. Goals with a class of their
    own learn from the state reached (a success when rewarded and predicted,
-   a failure when predicted and not rewarded).
+   a failure when predicted and not rewarded); a top-down goal's own class (the
+   meaning it was carried with, ``MethodConfig.keep_carried_meanings``) does not,
+   since its reward is that class's rise: it would teach itself.
 2. **Points and antipoints.** The C-Nodes of the executed policy, most active
    first: the first whose goal was rewarded gains the prior state as a point
    of its P-Node; the others whose P-Node was active gain it as an antipoint.
@@ -81,7 +83,7 @@ def learn(agent: Agent, step: Step, outcome: StepOutcome) -> None:
     for g in map(int, np.flatnonzero(step.goals_before > cfg.activation_threshold)):
         if _goal_rewarded(agent, g, step, drive_rewards):
             rewarded.append(g)
-        if view.goal_own_class[g] and changed:
+        if view.goal_own_class[g] and view.goal_derived[g] is None and changed:
             _update_goal_class(agent, g, step, g in rewarded)
     _points(agent, step, rewarded, drive_rewards)
     agent.bank.train_pending()

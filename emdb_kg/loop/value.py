@@ -126,7 +126,11 @@ dimension that no sample of the old task varied in at the value it always had
 (``held``, ``MethodConfig.hold_carried_inputs``, :mod:`emdb_kg.perception.held`): a class
 taught where the goal square's offsets always read 0 otherwise reads a new task's state
 by offsets it never learned, and a carried goal whose every point describes that state
-can read 0.00 there, stay unsatisfied and pull its sub-goals.
+can read 0.00 there, stay unsatisfied and pull its sub-goals. And its top-down goals keep
+the meaning they were carried with (``meaning``, ``MethodConfig.keep_carried_meanings``):
+each reads a copy of its P-Node's class as carried, which no longer learns, while the
+P-Node's class learns where its C-Node applies in the new task; otherwise a C-Node failing
+for a carried goal that misreads the new task narrows the goal above it too.
 """
 
 from __future__ import annotations

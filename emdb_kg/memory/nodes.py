@@ -272,6 +272,15 @@ class NodeWriters(MemoryBase):
         self._write(triples, structural=False)  # a record of a link that is not
         return node
 
+    def set_class_index(self, node: URIRef, index: int) -> None:
+        """Give a node the bank's class ``index`` as its own (replaces the old one): a
+        top-down goal carried into a new task keeps its P-Node's class as carried
+        (``MethodConfig.keep_carried_meanings``)."""
+        self._write(
+            add=[(node, EMDB.classIndex, int(index))],
+            remove=[(node, EMDB.classIndex, None)],
+        )
+
     def set_confidence(self, node: URIRef, value: float) -> None:
         """Record a perceptual class's current confidence (replaces the old value)."""
         self._write(

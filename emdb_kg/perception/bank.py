@@ -203,6 +203,37 @@ class ClassifierBank:
         self._k += 1
         return k
 
+    def copy_class(self, k: int) -> int:
+        """Add a class that is class k as it is now, and return its index: its network (the
+        model's :meth:`~emdb_kg.perception.model.ClassModel.copy_class`), its FIFO, point
+        store, flags and classification history; from then on the two learn apart (a
+        carried goal keeps the class it was carried with while its P-Node learns the new
+        task: ``MethodConfig.keep_carried_meanings``)."""
+        k = self._check(k)
+        if self._k == self._capacity:
+            self._grow(max(_MIN_CAPACITY, 2 * self._capacity))
+        j = self._k
+        if self._model.copy_class(k) != j:
+            raise RuntimeError("the classifier model lost step with the bank's classes")
+        for rows in (
+            self._buf_x, self._buf_y, self._buf_n, self._buf_head, self._n_points,
+            self._has_points, self._has_antipoints, self._hist_size, self._hist_sum,
+            self._use_net, self._fallback, self._trained_at,
+        ):  # fmt: skip
+            rows[j] = rows[k]
+        self._histories.append(deque(self._histories[k], maxlen=self._histories[k].maxlen))
+        store = PointStore(self.config.point_store, self.config.input_dim)
+        for point in self._stores[k].points():
+            store.add(point)
+        self._stores.append(store)
+        self._class_seeds.append(self._class_seeds[k])
+        if k in self._pending:
+            self._pending.add(j)
+        self._confidence = None
+        self._revision += 1
+        self._k += 1
+        return j
+
     def _check(self, k: int) -> int:
         if not 0 <= k < self._k:
             raise IndexError(f"no class {k} (the bank has {self._k})")
@@ -697,6 +728,7 @@ class ClassifierBank:
                 np.asarray(held["held"], dtype=bool),
                 np.asarray(held["values"], dtype=np.float32),
                 int(held["n_held"]),
+                None if "carried" not in held else np.asarray(held["carried"], dtype=bool),
             )
         if len(self._model) != k:
             raise ConfigError("the saved classifier bank's model holds another number of classes")

@@ -45,30 +45,52 @@ def unvaried(samples: Sequence[np.ndarray], dim: int) -> tuple[np.ndarray, np.nd
 
 
 class HeldInputs:
-    """A model whose classes ``0 .. n_held - 1`` read and learn from states with the
-    ``held`` dimensions set to ``values`` (module docstring); everything else is
-    ``inner``'s."""
+    """A model whose classes ``0 .. n_held - 1`` (and the copies made of them since) read
+    and learn from states with the ``held`` dimensions set to ``values`` (module
+    docstring); everything else is ``inner``'s."""
 
-    def __init__(self, inner: ClassModel, held: np.ndarray, values: np.ndarray, n_held: int):
+    def __init__(
+        self,
+        inner: ClassModel,
+        held: np.ndarray,
+        values: np.ndarray,
+        n_held: int,
+        carried: np.ndarray | None = None,
+    ):
         self.inner = inner
         self.held = np.asarray(held, dtype=bool)
         self.values = np.asarray(values, dtype=np.float32)
         self.n_held = int(n_held)
+        self._carried = np.zeros(max(16, len(inner)), dtype=bool)
+        if carried is None:
+            self._carried[: self.n_held] = True
+        else:
+            self._carried[: len(carried)] = np.asarray(carried, dtype=bool)
 
     def _held_states(self, states: np.ndarray) -> np.ndarray:
         out = np.array(states, dtype=np.float32, copy=True)
         out[..., self.held] = self.values[self.held]
         return out
 
+    def _append(self, j: int, carried: bool) -> int:
+        if j >= len(self._carried):
+            self._carried = np.concatenate([self._carried, np.zeros_like(self._carried)])
+        self._carried[j] = carried
+        return j
+
     def __len__(self) -> int:
         return len(self.inner)
 
     def add_class(self, seed: int) -> int:
-        return self.inner.add_class(seed)
+        return self._append(self.inner.add_class(seed), False)
+
+    def copy_class(self, k: int) -> int:
+        """A copy of class k reads states as class k does (held if k is held)."""
+        return self._append(self.inner.copy_class(k), bool(self._carried[k]))
 
     def logits(self, states: np.ndarray, indices: np.ndarray | None = None) -> np.ndarray:
         picked = np.arange(len(self.inner)) if indices is None else np.asarray(indices)
-        carried = picked < self.n_held
+        carried = self._carried[picked]
         if not carried.any():
             return self.inner.logits(states, indices)
         if carried.all():
@@ -81,7 +103,7 @@ class HeldInputs:
     def train(
         self, classes: Sequence[int], xs: np.ndarray, ys: np.ndarray, counts: np.ndarray
     ) -> None:
-        rows = [i for i, k in enumerate(classes) if k < self.n_held]
+        rows = [i for i, k in enumerate(classes) if self._carried[k]]
         if rows:
             xs = np.array(xs, copy=True)
             xs[rows] = self._held_states(xs[rows])
@@ -97,9 +119,11 @@ class HeldInputs:
         self.inner.load_state_dict(state)
 
     def hold_state(self) -> dict[str, Any]:
-        """What is held, for the bank's state: the mask, the values, the carried classes."""
+        """What is held, for the bank's state: the mask, the values, the carried classes
+        (``n_held``, and which classes read held states: those and their copies)."""
         return {
             "held": torch.from_numpy(self.held.copy()),
             "values": torch.from_numpy(self.values.copy()),
             "n_held": self.n_held,
+            "carried": torch.from_numpy(self._carried[: len(self.inner)].copy()),
         }

@@ -394,6 +394,24 @@ class TorchMLP:
         self._views = None
         return k
 
+    def copy_class(self, k: int) -> int:
+        """Add a class that is class k as it is now: its weights, Adam moments and step count,
+        and its generator's state."""
+        if self._k == self._capacity:
+            self._grow(max(_MIN_CAPACITY, 2 * self._capacity))
+        j = self._k
+        for t in self._layers:
+            t[j] = t[k]
+        self._adam_m[j] = self._adam_m[k]
+        self._adam_v[j] = self._adam_v[k]
+        self._adam_steps[j] = self._adam_steps[k]
+        generator = torch.Generator()
+        generator.set_state(self._generators[k].get_state())
+        self._generators.append(generator)
+        self._k += 1
+        self._views = None
+        return j
+
     def _active_views(self) -> list[torch.Tensor]:
         """The first-K views of every layer tensor, cached until the model grows."""
         if self._views is None:

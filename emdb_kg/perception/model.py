@@ -58,6 +58,11 @@ class ClassModel(Protocol):
         """
         ...
 
+    def copy_class(self, k: int) -> int:
+        """Add a class that is class k as it is now (weights, optimiser state, generator);
+        returns its index. From then on the two learn apart."""
+        ...
+
     def logits(self, states: np.ndarray, indices: np.ndarray | None = None) -> np.ndarray:
         """The outputs before the sigmoid of the classes ``indices`` (default: all) for ``states``.
 

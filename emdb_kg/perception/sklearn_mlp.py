@@ -49,6 +49,7 @@ from __future__ import annotations
 import inspect
 import itertools
 from collections.abc import Sequence
+from copy import deepcopy
 from typing import Any, cast
 
 import numpy as np
@@ -157,6 +158,24 @@ class SklearnMLP:
         self._rngs.append(rng)
         self._k += 1
         return k
+
+    def copy_class(self, k: int) -> int:
+        """Add a class that is class k as it is now: its weights, its classifier (with its Adam
+        state) if it has trained, and its generator's state."""
+        if self._k == self._capacity:
+            self._grow(max(_MIN_CAPACITY, 2 * self._capacity))
+        j = self._k
+        for w, b in zip(self._weights, self._biases, strict=True):
+            w[j], b[j] = w[k], b[k]
+        rng = _copy_of(self._rngs[k])
+        estimator = self._estimators[k]
+        if estimator is not None:
+            estimator = deepcopy(estimator)
+            estimator.set_params(random_state=rng)
+        self._estimators.append(estimator)
+        self._rngs.append(rng)
+        self._k += 1
+        return j
 
     def _new_estimator(self, rng: np.random.RandomState) -> Any:
         cfg = self.config
