@@ -15,7 +15,9 @@ counts:
   (its activation times the link's attenuation and value), or its drive or floor.
 
 The counts show whether a loop is pulled by a carried goal that stays unsatisfied where
-it holds (its class misreading the new task), or by something else.
+it holds (its class misreading the new task), or by something else. With ``--chain`` each
+choice is also counted by its whole chain of sources, up to the first goal no link carries,
+and what feeds that one (its drive, its exploration floor, or nothing).
 
 Run: ``python bench/transfer_choice_pull.py --seed 6 --episodes 100
 results/benchmarks/unlock-as-doorkey/emdb/lifelong/seed-6``.
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -42,22 +45,57 @@ OPTIONS = {"objects": "key,door,goal"}
 NONE = "by no C-Node: the policy has none"
 
 
-def _source_of(agent: Agent, g: int, valued: np.ndarray) -> str:
-    """Where goal ``g``'s valued activation comes from: the upstream goal whose link carries
-    it, by the weights the valued walk used (``Agent._walk_links``: attenuation x value,
-    and the measured links' attenuation x share), its label, or "its drive or floor" when
-    no link carries as much."""
-    values = agent.values
-    assert values is not None, "the lifelong method values its links"
-    links, measured = agent._walk_links(values.link_factors(agent), values.handoffs(agent))
+def _upstream(
+    agent: Agent, g: int, valued: np.ndarray, walk: tuple[Any, Any]
+) -> tuple[int | None, str]:
+    """The upstream goal whose link carries goal ``g``'s valued activation, by the weights
+    the valued walk used (``Agent._walk_links``: attenuation x value, and the measured
+    links' attenuation x share), and " (measured)" for a measured link; None when no link
+    carries as much (its drive or floor does)."""
+    links, measured = walk
     carried = [(w * float(valued[up]), up, "") for up, w in links[g]]
     if measured is not None:
         carried += [(w * float(valued[up]), up, " (measured)") for up, w in measured[g]]
     if carried:
         most, up, kind = max(carried)
         if most > 0.0 and most >= float(valued[g]):
-            return _label(agent, agent.view.goals[up]) + kind
-    return "its drive or floor"
+            return up, kind
+    return None, ""
+
+
+def _walk(agent: Agent) -> tuple[Any, Any]:
+    values = agent.values
+    assert values is not None, "the lifelong method values its links"
+    return agent._walk_links(values.link_factors(agent), values.handoffs(agent))
+
+
+def _source_of(agent: Agent, g: int, valued: np.ndarray) -> str:
+    """Where goal ``g``'s valued activation comes from: the upstream goal whose link carries
+    it (:func:`_upstream`), its label, or "its drive or floor"."""
+    up, kind = _upstream(agent, g, valued, _walk(agent))
+    return "its drive or floor" if up is None else _label(agent, agent.view.goals[up]) + kind
+
+
+def _chain_of(agent: Agent, g: int, valued: np.ndarray) -> str:
+    """Goal ``g``'s sources up to the first goal no link carries, and what feeds that one:
+    "its drive", "its floor" (an unlearned effect goal's exploration floor) or nothing."""
+    walk = _walk(agent)
+    floors = agent.internal["external_effectance"].goal_floors(agent)
+    parts, seen = [_label(agent, agent.view.goals[g])], {g}
+    while True:
+        up, kind = _upstream(agent, g, valued, walk)
+        if up is None or up in seen:
+            break
+        parts.append(_label(agent, agent.view.goals[up]) + kind)
+        seen.add(up)
+        g = up
+    if agent.view.goal_drive[g] is not None:
+        parts.append("its drive")
+    elif g in floors:
+        parts.append("its floor")
+    else:
+        parts.append("nothing")
+    return " <- ".join(parts)
 
 
 def _label(agent: Agent, iri: URIRef) -> str:
@@ -65,10 +103,18 @@ def _label(agent: Agent, iri: URIRef) -> str:
 
 
 def pull(
-    source: Path, seed: int, episodes: int, policy: str, options: dict[str, str] | None = None
+    source: Path,
+    seed: int,
+    episodes: int,
+    policy: str,
+    options: dict[str, str] | None = None,
+    *,
+    chain: bool = False,
 ) -> list[str]:
-    """The lines for one run (module docstring)."""
+    """The lines for one run (module docstring); with ``chain``, also each choice's whole
+    chain of sources (:func:`_chain_of`)."""
     goals: Counter[str] = Counter()
+    chains: Counter[str] = Counter()
     sources: Counter[tuple[str, str]] = Counter()
     choices: Counter[str] = Counter()
     select = Agent.select_policy
@@ -89,6 +135,8 @@ def pull(
         label = _label(agent, view.goals[g])
         goals[label] += 1
         sources[(label, _source_of(agent, g, valued))] += 1
+        if chain:
+            chains[_chain_of(agent, g, valued)] += 1
         return chosen
 
     world = make_world(WORLD, trials=episodes, options=options or OPTIONS)
@@ -108,6 +156,7 @@ def pull(
         for label, n in goals.most_common()
     ]
     lines += [f"  {goal} <- {via}: {n}" for (goal, via), n in sources.most_common()]
+    lines += [f"  chain: {c}: {n}" for c, n in chains.most_common()]
     return lines
 
 
@@ -117,9 +166,12 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--policy", default="drop")
+    parser.add_argument(
+        "--chain", action="store_true", help="also each choice's sources up to a drive or floor"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    for line in pull(args.source, args.seed, args.episodes, args.policy):
+    for line in pull(args.source, args.seed, args.episodes, args.policy, chain=args.chain):
         print(line)
 
 

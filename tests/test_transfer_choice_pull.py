@@ -20,14 +20,14 @@ def test_every_choice_of_the_policy_is_counted_once_by_goal_and_by_source(
 ) -> None:
     """A short lifelong run in Unlock with DoorKey's objects, then the pull over pick_up:
     the heading's count of pick_up choices is the sum of the counts by goal, and the counts
-    by goal and source sum to those with a C-Node; the carried run's files keep their
-    bytes."""
+    by goal and source, and by whole chain, sum to those with a C-Node; the carried run's
+    files keep their bytes."""
     world = make_world(
         "minigrid:MiniGrid-Unlock-v0", trials=40, options={"objects": "key,door,goal"}
     )
     run_one(preset("lifelong"), 0, trials=40, world=world, folder=tmp_path, checkpoint_every=40)
     before = file_digests(tmp_path)
-    lines = transfer_choice_pull.pull(tmp_path, 0, 5, "pick_up")
+    lines = transfer_choice_pull.pull(tmp_path, 0, 5, "pick_up", chain=True)
     heading = re.fullmatch(
         r"5 DoorKey episodes \(success [01]\.\d\d\): (\d+) of (\d+) choices are pick_up", lines[0]
     )
@@ -35,8 +35,9 @@ def test_every_choice_of_the_policy_is_counted_once_by_goal_and_by_source(
     chosen, total = int(heading[1]), int(heading[2])
     assert 0 < chosen <= total
     by_goal = [line for line in lines[1:] if line.startswith("  by ")]
-    by_source = [line for line in lines[1:] if " <- " in line]
-    assert len(by_goal) + len(by_source) == len(lines) - 1
+    chains = [line for line in lines[1:] if line.startswith("  chain: ")]
+    by_source = [line for line in lines[1:] if " <- " in line and line not in chains]
+    assert len(by_goal) + len(by_source) + len(chains) == len(lines) - 1
 
     def count(line: str) -> int:
         return int(line.rsplit(": ", 1)[1])
@@ -44,4 +45,7 @@ def test_every_choice_of_the_policy_is_counted_once_by_goal_and_by_source(
     assert sum(map(count, by_goal)) == chosen
     with_cnode = sum(count(line) for line in by_goal if transfer_choice_pull.NONE not in line)
     assert sum(map(count, by_source)) == with_cnode
+    assert sum(map(count, chains)) == with_cnode  # every chain ends at what feeds its root
+    ends = ("its drive", "its floor", "nothing")
+    assert all(line.rsplit(": ", 1)[0].endswith(ends) for line in chains)
     assert file_digests(tmp_path) == before
