@@ -101,6 +101,33 @@ def test_containment_is_updated_in_place(backend: str) -> None:
     assert ltm.query("containments").rows == []
 
 
+@pytest.mark.parametrize("backend", ["oxigraph", "memory"])
+def test_an_estimate_a_link_or_a_discard_rests_on_stays_with_its_latest_score(
+    backend: str,
+) -> None:
+    """Removing an estimate forgets it unless a sub-goal link or a discarded pair gives it as
+    evidence (queued in a batch or stored); then it stays, reading the latest score and
+    support, and the memory still conforms to the shapes."""
+    ltm = LongTermMemory(backend)
+    g1 = ltm.add_goal("G1", label="g", origin="mission", class_index=0)
+    g2 = ltm.add_goal("G2", label="h", origin="top-down", class_index=1)
+    p1 = ltm.add_pnode("P1", class_index=2)
+    under = ltm.set_containment(subset=p1, superset=g2, score=1.0, support=9)
+    ltm.add_subgoal_link(g2, g1, origin="bottom-up", evidence=under)
+    with ltm.batch():  # the discard still queued when its estimate is lowered
+        kept = ltm.set_containment(subset=g1, superset=p1, score=0.6, support=4)
+        ltm.add_discarded_link(g1, g2, reason="not-contained", score=0.6, evidence=kept)
+        ltm.remove_containment(subset=g1, superset=p1, score=0.2, support=5)
+    loose = ltm.set_containment(subset=g2, superset=p1, score=0.7, support=3)
+    ltm.remove_containment(subset=p1, superset=g2, score=0.4, support=10)
+    ltm.remove_containment(subset=g2, superset=p1, score=0.3, support=3)
+    assert not ltm.exists(loose)
+    rows = ltm.query("containments").values()
+    found = {(URIRef(r["subset"]), URIRef(r["superset"])): (r["score"], r["support"]) for r in rows}
+    assert found == {(p1, g2): (0.4, 10), (g1, p1): (0.2, 5)}
+    assert ltm.validate().conforms
+
+
 def test_version_counts_writes_and_structure_version_the_structural_ones() -> None:
     """Every write bumps version; only those that add or link nodes bump structure_version,
     and a view compiled after annotations alone equals the one compiled before them."""

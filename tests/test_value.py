@@ -112,6 +112,29 @@ def test_a_retired_link_never_carries_activation(trials: list[tuple[bool, bool]]
             assert acts[child] == pytest.approx(0.7 * factor * acts[parent])
 
 
+def test_a_carried_memory_numbers_its_retirements_on_from_the_earlier_runs() -> None:
+    """A link retired and restored in one run, then retired again in the next run from the
+    same memory (its values estimated again): the second retirement is a record of its own,
+    numbered 2, the first keeps its return, and the memory conforms to the shapes."""
+    agent, values, parent, child = _agent(links=True)
+    for steps in [[[parent], [child]]] * 30 + [[[child], [parent]]] * 30:
+        _trial(agent, values, steps)
+    again = GoalValues(values.config, values.missions)
+    agent.values = again
+    again.adopt(agent)
+    for _ in range(40):
+        _trial(agent, again, [[parent], [child]])
+    row = again.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
+    assert again.links.retired[row]
+    link = agent.ltm.link_iri(agent.view.goals[child], agent.view.goals[parent])
+    assert agent.ltm.retirements_of(link) == 2
+    first, second = (agent.ltm.retirement_iri(link, n) for n in (1, 2))
+    assert agent.ltm.graph.value(first, EMDB.restoredAtTrial) is not None
+    assert agent.ltm.graph.value(second, EMDB.restoredAtTrial) is None
+    assert len(list(agent.ltm.graph.objects(second, EMDB.value))) == 1
+    assert agent.ltm.validate().conforms
+
+
 def test_a_retired_link_returns_when_the_evidence_changes() -> None:
     """Retired after 30 trials in which the parent never followed; restored once it does
     follow again, with the end of the retirement in the graph."""

@@ -114,7 +114,8 @@ def refresh_containment(
     config: ContainmentConfig,
 ) -> dict[tuple[URIRef, URIRef], tuple[float, int]]:
     """Estimate containment between the given goals and P-Nodes, both ways, in one batched
-    evaluation per direction, and write it to the graph (pairs below the floor removed).
+    evaluation per direction, and write it to the graph (pairs below the floor removed, but
+    for those a link or a discard rests on, which keep their latest score).
 
     Returns every estimate, stored or not: ``(subset, superset) -> (score, support)``.
     """
@@ -141,7 +142,12 @@ def refresh_containment(
                         support=int(support[b]),
                     )
                 else:
-                    ltm.remove_containment(subset=subset, superset=superset)
+                    ltm.remove_containment(
+                        subset=subset,
+                        superset=superset,
+                        score=float(scores[a, b]),
+                        support=int(support[b]),
+                    )
     return estimates
 
 

@@ -798,9 +798,8 @@ class GoalValues:
                     )
                 else:
                     subject = view.goals[i]
-                ordinal = sum(
-                    1 for r in self.retirements if r["subject"] == str(subject) and r["retired"]
-                )
+                # counted in the graph: a carried memory's retirements keep their names
+                ordinal = agent.ltm.retirements_of(subject)
                 worth, seen = float(value[i]), float(n1[i])
                 self.retirements.append(
                     {

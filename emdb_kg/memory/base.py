@@ -321,6 +321,21 @@ class MemoryBase:
                 return next(iter(found), None) is not None
             return (subject, predicate, None) in self._graph
 
+    def _referenced(self, predicate: Node, obj: Node) -> bool:
+        """Whether some node has ``obj`` as its ``predicate``, queued or stored."""
+        for queued in self._queued:
+            if queued is not None and queued[1] == predicate and as_term(queued[2]) == obj:
+                return True
+        with guard(self._remote, "cannot read the store"):
+            if self._ox is not None:
+                try:
+                    p, o = to_ox(predicate), to_ox(obj)
+                except ValueError:
+                    return False
+                found = self._ox.quads_for_pattern(None, p, o, self._ox_graph)  # type: ignore[arg-type]
+                return next(iter(found), None) is not None
+            return (None, predicate, obj) in self._graph
+
     def replace_with(self, triples: Iterable[Triple]) -> None:
         """Empty this memory's graph and fill it with ``triples`` (one structural change)."""
         self._flush()

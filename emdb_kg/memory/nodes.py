@@ -338,6 +338,14 @@ class NodeWriters(MemoryBase):
         """The stable IRI of the ``ordinal``-th retirement (from 1) of a goal or link."""
         return self.iri("retirement", f"{local(subject)}--{int(ordinal)}")
 
+    def retirements_of(self, subject: URIRef) -> int:
+        """How many retirements of a goal or link the memory records, those of the runs it
+        was carried from included (the next one's ordinal is one more)."""
+        n = 0
+        while self.exists(self.retirement_iri(subject, n + 1)):
+            n += 1
+        return n
+
     def add_retirement(
         self,
         subject: URIRef,
@@ -392,8 +400,23 @@ class NodeWriters(MemoryBase):
         )
         return node
 
-    def remove_containment(self, *, subset: URIRef, superset: URIRef) -> None:
-        """Forget the estimate that ``subset`` lies inside ``superset``, if there is one."""
+    def remove_containment(
+        self,
+        *,
+        subset: URIRef,
+        superset: URIRef,
+        score: float | None = None,
+        support: int | None = None,
+    ) -> None:
+        """Forget the estimate that ``subset`` lies inside ``superset``, if there is one and
+        nothing rests on it. An estimate that is the evidence of a sub-goal link or of a
+        discarded pair stays (with ``score`` and ``support``, the latest, when given): what
+        a link or a discard was decided on is never lost from the graph, and the estimate
+        then says how it reads now."""
         node = self.containment_iri(subset, superset)
-        if self.exists(node):
+        if not self.exists(node):
+            return
+        if not self._referenced(EMDB.evidence, node):
             self._write(remove=[(node, None, None)], structural=False)
+        elif score is not None and support is not None:
+            self.set_containment(subset=subset, superset=superset, score=score, support=support)
