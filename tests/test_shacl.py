@@ -9,11 +9,13 @@ import pytest
 from rdflib import RDF, RDFS, SH, XSD, BNode, Graph, Literal, URIRef
 from rdflib.term import Node
 
+from emdb_kg.config import preset
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.memory.resources import ontology_graph, shapes_graph
 from emdb_kg.memory.shacl import UnsupportedShapeError, compile_shapes
 from emdb_kg.memory.terms import normal
 from emdb_kg.memory.vocab import EMDB
+from emdb_kg.runs.experiments import run_one
 from tests.test_shapes import VIOLATIONS, _valid_memory
 
 Result = tuple[Node, Node | None, Node, Node | None, frozenset[str]]
@@ -181,3 +183,13 @@ def test_packaged_shapes_compile_whole() -> None:
     constraints |= {SH.minInclusive, SH.maxInclusive, SH.minExclusive, SH.maxExclusive}
     expected = sum(1 for _, p, _ in shapes if p in constraints or p == SH.sparql)
     assert len(compile_shapes(shapes)) == expected
+
+
+@pytest.mark.slow  # about 30 s on one core
+def test_long_runs_leave_memories_that_conform() -> None:
+    """A 750-trial lifelong fruit-shop run (seed 6: prospection lowers estimates that links
+    rest on) and a combined one (seed 4) leave memories that conform to the shapes."""
+    for method, seed in (("lifelong", 6), ("combined", 4)):
+        memory = run_one(preset(method), seed, trials=750).memory
+        report = memory.validate()
+        assert report.conforms, (method, seed, report.text[:2000])
