@@ -15,6 +15,8 @@ import numpy as np
 from emdb_kg.config import MethodConfig
 from emdb_kg.loop.agent import Agent
 from emdb_kg.loop.world import World
+from emdb_kg.perception.bank import ClassifierBank
+from emdb_kg.perception.config import PerceptionConfig
 from emdb_kg.runs.worlds import make_world
 
 
@@ -63,3 +65,19 @@ def file_digests(folder: Path) -> dict[str, str]:
         for p in sorted(folder.rglob("*"))
         if p.is_file()
     }
+
+
+def taught_bank(model: str = "torch-mlp", seed: int = 3, dim: int = 10) -> ClassifierBank:
+    """A bank of two trained classes (class k: "dimension k above 0.5") whose samples never
+    vary in the last dimension (0.25 there), for the tests of carried classes."""
+    rng = np.random.default_rng(seed)
+    bank = ClassifierBank(PerceptionConfig(model=model), seed=seed)
+    for _ in range(2):
+        bank.add_class()
+    for _ in range(40):
+        x = rng.random(dim).astype(np.float32)
+        x[-1] = 0.25
+        for k in range(2):
+            bank.add_sample(k, x, bool(x[k] > 0.5))
+    bank.train_pending()
+    return bank

@@ -17,6 +17,7 @@ from emdb_kg.perception.held import HeldInputs, unvaried
 from emdb_kg.runs.checkpoint import checkpoint_folders
 from emdb_kg.runs.experiments import RunResult, resume_run, run_one
 from emdb_kg.runs.worlds import make_world
+from tests.helpers import taught_bank
 
 D = 10  # the bank's default input width
 OBJECTS = {"objects": "key,door,goal"}
@@ -50,21 +51,6 @@ def test_unvaried_marks_exactly_the_dimensions_no_sample_varied_in(
         assert values[d] == (stacked[0, d] if alike else 0.0)
 
 
-def _taught(seed: int = 3) -> ClassifierBank:
-    """A bank of two trained classes whose samples never vary in the last dimension."""
-    rng = np.random.default_rng(seed)
-    bank = ClassifierBank(seed=seed)
-    for _ in range(2):
-        bank.add_class()
-    for _ in range(40):
-        x = rng.random(D).astype(np.float32)
-        x[-1] = 0.25
-        for k in range(2):
-            bank.add_sample(k, x, bool(x[k] > 0.5))
-    bank.train_pending()
-    return bank
-
-
 def _twin(bank: ClassifierBank) -> ClassifierBank:
     twin = ClassifierBank(seed=bank.seed)
     twin.load_state_dict(bank.state_dict())
@@ -80,7 +66,7 @@ def _held(x: np.ndarray) -> np.ndarray:
 def test_carried_classes_read_held_states_and_later_classes_read_them_as_they_are() -> None:
     """After the hold, the classes the bank had read a state as an unheld twin reads it with
     the held dimension at its old value; a class added after reads the state itself."""
-    bank = _taught()
+    bank = taught_bank()
     twin = _twin(bank)
     assert bank.hold_unvaried_inputs().tolist() == [False] * (D - 1) + [True]
     assert isinstance(bank.model, HeldInputs)
@@ -106,7 +92,7 @@ def test_carried_classes_read_held_states_and_later_classes_read_them_as_they_ar
 def test_a_held_class_learns_from_held_states() -> None:
     """A carried class trained on states whose held dimension varies ends as its twin
     trained on the same states held, sample for sample."""
-    bank = _taught()
+    bank = taught_bank()
     twin = _twin(bank)
     bank.hold_unvaried_inputs()
     rng = np.random.default_rng(5)
@@ -125,7 +111,7 @@ def test_a_held_class_learns_from_held_states() -> None:
 def test_the_hold_is_part_of_the_banks_state() -> None:
     """A bank loaded from a held bank's state holds as it did; loading a state without a
     hold drops it."""
-    bank = _taught()
+    bank = taught_bank()
     plain = bank.state_dict()
     bank.hold_unvaried_inputs()
     again = ClassifierBank(seed=bank.seed)

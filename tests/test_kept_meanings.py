@@ -15,24 +15,10 @@ from emdb_kg.perception.bank import ClassifierBank
 from emdb_kg.perception.config import PerceptionConfig
 from emdb_kg.runs.experiments import run_one
 from emdb_kg.runs.worlds import make_world
+from tests.helpers import taught_bank
 
 D = 10  # the bank's default input width
 OBJECTS = {"objects": "key,door,goal"}
-
-
-def _taught(model: str = "torch-mlp", seed: int = 3) -> ClassifierBank:
-    """A bank of two trained classes whose samples never vary in the last dimension."""
-    rng = np.random.default_rng(seed)
-    bank = ClassifierBank(PerceptionConfig(model=model), seed=seed)
-    for _ in range(2):
-        bank.add_class()
-    for _ in range(40):
-        x = rng.random(D).astype(np.float32)
-        x[-1] = 0.25
-        for k in range(2):
-            bank.add_sample(k, x, bool(x[k] > 0.5))
-    bank.train_pending()
-    return bank
 
 
 def _states(seed: int, n: int = 20) -> np.ndarray:
@@ -43,7 +29,7 @@ def _states(seed: int, n: int = 20) -> np.ndarray:
 def test_a_copied_class_is_its_original_until_they_learn_apart(model: str) -> None:
     """A copy reads every state as its original, holds its samples, flags and confidence,
     and survives the bank's state; training the copy leaves the original as it was."""
-    bank = _taught(model)
+    bank = taught_bank(model)
     j = bank.copy_class(0)
     assert j == 2 and len(bank) == 3
     xs = _states(1)
@@ -68,7 +54,7 @@ def test_a_copied_class_is_its_original_until_they_learn_apart(model: str) -> No
 def test_a_copy_of_a_carried_class_reads_held_states_as_its_original() -> None:
     """Copied before the hold or after it, a carried class's copy reads held states, as its
     original does; a copy of a class made after the hold reads states as they are."""
-    bank = _taught()
+    bank = taught_bank()
     early = bank.copy_class(0)
     bank.hold_unvaried_inputs()
     late = bank.copy_class(1)
