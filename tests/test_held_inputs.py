@@ -124,6 +124,25 @@ def test_the_hold_is_part_of_the_banks_state() -> None:
     np.testing.assert_array_equal(bank.activations(x), _twin(bank).activations(x))
 
 
+def test_a_hold_saved_as_a_count_of_classes_still_loads() -> None:
+    """A state saved before holds marked classes one by one (``n_held``: the first classes
+    are carried) loads as the same hold: a class added after it reads states as they are."""
+    bank = taught_bank()
+    bank.hold_unvaried_inputs()
+    bank.add_class(seed=11)
+    state = bank.state_dict()
+    hold = state["held_inputs"]
+    assert hold["carried"].tolist() == [True, True, False]
+    state["held_inputs"] = {"held": hold["held"], "values": hold["values"], "n_held": 2}
+    again = ClassifierBank(seed=bank.seed)
+    again.load_state_dict(state)
+    model = again.model
+    assert isinstance(model, HeldInputs)
+    assert model.carried.tolist() == [True, True, False]
+    xs = np.random.default_rng(2).random((5, D)).astype(np.float32)
+    np.testing.assert_array_equal(again.raw_logits(xs), bank.raw_logits(xs))
+
+
 def test_a_lifelong_transfer_holds_what_unlock_never_varied_and_resumes_identically(
     tmp_path: Path, checkout_worlds: dict[str, str]
 ) -> None:

@@ -476,7 +476,7 @@ class ClassifierBank:
         )
         if held.any():
             inner = self._model.inner if isinstance(self._model, HeldInputs) else self._model
-            self._model = HeldInputs(inner, held, values, k)
+            self._model = HeldInputs(inner, held, values, np.ones(k, dtype=bool))
             self._logit_cache = []  # their logits are another model's now
             self._version += 1
         return held
@@ -722,13 +722,13 @@ class ClassifierBank:
             self._model = self._model.inner
         self._model.load_state_dict(state["model"])
         held = state.get("held_inputs")
-        if held is not None:
+        if held is not None:  # a state saved before copies marks its first n_held classes
+            carried = held.get("carried", np.arange(k) < int(held.get("n_held", 0)))
             self._model = HeldInputs(
                 self._model,
                 np.asarray(held["held"], dtype=bool),
                 np.asarray(held["values"], dtype=np.float32),
-                int(held["n_held"]),
-                None if "carried" not in held else np.asarray(held["carried"], dtype=bool),
+                np.asarray(carried, dtype=bool),
             )
         if len(self._model) != k:
             raise ConfigError("the saved classifier bank's model holds another number of classes")

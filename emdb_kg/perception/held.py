@@ -10,10 +10,10 @@ the classes it brings read, and learn from, every state with those dimensions he
 their old value; the classes made in the new task read the states as they are.
 
 :class:`HeldInputs` is that rule as a :class:`~emdb_kg.perception.model.ClassModel`
-around the bank's own: the classes below ``n_held`` (the bank's classes when it was
-carried: a bank numbers its classes in the order they came) see held states, the others
-the states given. A class's logit is still the same bits whichever others are evaluated
-with it, as the bank's cache needs. The samples that decide what is held are those the
+around the bank's own: the carried classes (those the bank had when it was carried, and
+copies made of them since) see held states, the others the states given. A class's
+logit is still the same bits whichever others are evaluated with it, as the bank's cache
+needs. The samples that decide what is held are those the
 classes' FIFOs hold when the memory is carried (the last 400 of each class), and a held
 class's parameters (``class_parameters``) are those of a network that reads held states.
 """
@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from emdb_kg.errors import ConfigError
 from emdb_kg.perception.model import ClassModel
 
 __all__ = ["HeldInputs", "unvaried"]
@@ -45,27 +46,22 @@ def unvaried(samples: Sequence[np.ndarray], dim: int) -> tuple[np.ndarray, np.nd
 
 
 class HeldInputs:
-    """A model whose classes ``0 .. n_held - 1`` (and the copies made of them since) read
-    and learn from states with the ``held`` dimensions set to ``values`` (module
-    docstring); everything else is ``inner``'s."""
+    """A model whose ``carried`` classes (a (K,) mask: the bank's classes when it was
+    carried, and the copies made of them since) read and learn from states with the
+    ``held`` dimensions set to ``values`` (module docstring); everything else is
+    ``inner``'s."""
 
     def __init__(
-        self,
-        inner: ClassModel,
-        held: np.ndarray,
-        values: np.ndarray,
-        n_held: int,
-        carried: np.ndarray | None = None,
+        self, inner: ClassModel, held: np.ndarray, values: np.ndarray, carried: np.ndarray
     ):
         self.inner = inner
         self.held = np.asarray(held, dtype=bool)
         self.values = np.asarray(values, dtype=np.float32)
-        self.n_held = int(n_held)
-        self._carried = np.zeros(max(16, len(inner)), dtype=bool)
-        if carried is None:
-            self._carried[: self.n_held] = True
-        else:
-            self._carried[: len(carried)] = np.asarray(carried, dtype=bool)
+        self.carried = np.asarray(carried, dtype=bool).copy()
+        if len(self.carried) != len(inner):
+            raise ConfigError(
+                f"the hold names {len(self.carried)} classes, the model holds {len(inner)}"
+            )
 
     def _held_states(self, states: np.ndarray) -> np.ndarray:
         out = np.array(states, dtype=np.float32, copy=True)
@@ -73,9 +69,7 @@ class HeldInputs:
         return out
 
     def _append(self, j: int, carried: bool) -> int:
-        if j >= len(self._carried):
-            self._carried = np.concatenate([self._carried, np.zeros_like(self._carried)])
-        self._carried[j] = carried
+        self.carried = np.append(self.carried, carried)  # classes come seldom: O(K) is cheap
         return j
 
     def __len__(self) -> int:
@@ -86,11 +80,11 @@ class HeldInputs:
 
     def copy_class(self, k: int) -> int:
         """A copy of class k reads states as class k does (held if k is held)."""
-        return self._append(self.inner.copy_class(k), bool(self._carried[k]))
+        return self._append(self.inner.copy_class(k), bool(self.carried[k]))
 
     def logits(self, states: np.ndarray, indices: np.ndarray | None = None) -> np.ndarray:
         picked = np.arange(len(self.inner)) if indices is None else np.asarray(indices)
-        carried = self._carried[picked]
+        carried = self.carried[picked]
         if not carried.any():
             return self.inner.logits(states, indices)
         if carried.all():
@@ -103,7 +97,7 @@ class HeldInputs:
     def train(
         self, classes: Sequence[int], xs: np.ndarray, ys: np.ndarray, counts: np.ndarray
     ) -> None:
-        rows = [i for i, k in enumerate(classes) if self._carried[k]]
+        rows = [i for i, k in enumerate(classes) if self.carried[k]]
         if rows:
             xs = np.array(xs, copy=True)
             xs[rows] = self._held_states(xs[rows])
@@ -119,11 +113,9 @@ class HeldInputs:
         self.inner.load_state_dict(state)
 
     def hold_state(self) -> dict[str, Any]:
-        """What is held, for the bank's state: the mask, the values, the carried classes
-        (``n_held``, and which classes read held states: those and their copies)."""
+        """What is held, for the bank's state: the mask, the values, the carried classes."""
         return {
             "held": torch.from_numpy(self.held.copy()),
             "values": torch.from_numpy(self.values.copy()),
-            "n_held": self.n_held,
-            "carried": torch.from_numpy(self._carried[: len(self.inner)].copy()),
+            "carried": torch.from_numpy(self.carried.copy()),
         }
