@@ -69,17 +69,16 @@ def _walk(agent: Agent) -> tuple[Any, Any]:
     return agent._walk_links(values.link_factors(agent), values.handoffs(agent))
 
 
-def _source_of(agent: Agent, g: int, valued: np.ndarray) -> str:
+def _source_of(agent: Agent, g: int, valued: np.ndarray, walk: tuple[Any, Any]) -> str:
     """Where goal ``g``'s valued activation comes from: the upstream goal whose link carries
     it (:func:`_upstream`), its label, or "its drive or floor"."""
-    up, kind = _upstream(agent, g, valued, _walk(agent))
+    up, kind = _upstream(agent, g, valued, walk)
     return "its drive or floor" if up is None else _label(agent, agent.view.goals[up]) + kind
 
 
-def _chain_of(agent: Agent, g: int, valued: np.ndarray) -> str:
+def _chain_of(agent: Agent, g: int, valued: np.ndarray, walk: tuple[Any, Any]) -> str:
     """Goal ``g``'s sources up to the first goal no link carries, and what feeds that one:
     "its drive", "its floor" (an unlearned effect goal's exploration floor) or nothing."""
-    walk = _walk(agent)
     floors = agent.internal["external_effectance"].goal_floors(agent)
     parts, seen = [_label(agent, agent.view.goals[g])], {g}
     while True:
@@ -134,9 +133,10 @@ def pull(
         g = int(view.cnode_goal[mine[int(np.argmax(act))]])
         label = _label(agent, view.goals[g])
         goals[label] += 1
-        sources[(label, _source_of(agent, g, valued))] += 1
+        walk = _walk(agent)
+        sources[(label, _source_of(agent, g, valued, walk))] += 1
         if chain:
-            chains[_chain_of(agent, g, valued)] += 1
+            chains[_chain_of(agent, g, valued, walk)] += 1
         return chosen
 
     world = make_world(WORLD, trials=episodes, options=options or OPTIONS)
