@@ -27,7 +27,7 @@ trap 'git worktree remove --force "$scratch" >/dev/null 2>&1 || rm -rf "$scratch
 git worktree add --detach --quiet "$scratch" "$rev"
 here=$(pwd)
 log=$(mktemp)
-echo "cpu: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | sed 's/^ *//'), $(nproc --all) cores"
+echo "cpu: $("$python" -c 'from emdb_kg.machine import cpu_name; print(cpu_name())')"
 echo "comparing $rev ($(git rev-parse --short "$rev")) with the working tree; $trials trials, $rounds rounds, seeds $seeds"
 for round in $(seq "$rounds"); do
   for method in $methods; do

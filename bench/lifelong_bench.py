@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import gc
-import platform
 import time
 from collections.abc import Callable
 from typing import Any
@@ -34,20 +33,10 @@ from typing import Any
 import torch
 
 from emdb_kg.config import preset
+from emdb_kg.machine import cpu_name
 from emdb_kg.perception.bank import ClassifierBank
 from emdb_kg.runs.experiments import run_one
 from emdb_kg.runs.worlds import make_world
-
-
-def _cpu() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 class _TimedWorld:
@@ -157,7 +146,7 @@ def main() -> None:
         "fruit shop": lambda m: _timed(m, "fruit-shop", args.trials),
         "DoorKey-5x5": lambda m: _timed(m, "minigrid:MiniGrid-DoorKey-5x5-v0", args.episodes),
     }
-    print(f"CPU: {_cpu()}; best of {args.repeats} alternating runs, CPU ms per iteration")
+    print(f"CPU: {cpu_name()}; best of {args.repeats} alternating runs, CPU ms per iteration")
     print(
         f"{'world':<14} {'measured':<12}"
         + "".join(f" {m:>13}" for m in methods)

@@ -38,6 +38,7 @@ from emdb_kg.config import METHODS, preset
 from emdb_kg.loop import agent as agent_module
 from emdb_kg.loop import prospection
 from emdb_kg.loop.agent import Agent
+from emdb_kg.machine import cpu_name
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.perception import bank as bank_module
 from emdb_kg.perception.mlp import TorchMLP
@@ -228,10 +229,8 @@ def main() -> None:
     )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    with open("/proc/cpuinfo", encoding="utf-8") as info:
-        cpu = next((ln.split(":", 1)[1].strip() for ln in info if "model name" in ln), "unknown")
     print(
-        f"cpu: {cpu}; {args.trials} trials, seed {args.seed}, one torch thread, "
+        f"cpu: {cpu_name()}; {args.trials} trials, seed {args.seed}, one torch thread, "
         f"best of {args.repeats} run(s)\n"
     )
     columns = (*CATEGORIES, "remainder")

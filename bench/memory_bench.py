@@ -42,6 +42,7 @@ from typing import Any
 import pyoxigraph as ox
 from rdflib import XSD, Literal, URIRef
 
+from emdb_kg.machine import cpu_name
 from emdb_kg.memory import LongTermMemory
 from emdb_kg.memory.resources import query_text
 
@@ -90,17 +91,6 @@ def best(run: Callable[[], int], repeat: int) -> tuple[float, int]:
         result = run()
         fastest = min(fastest, time.perf_counter() - start)
     return fastest, result
-
-
-def cpu_name() -> str:
-    """The CPU's model name, from /proc/cpuinfo."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def measure_io(n: int, folder: Path, repeat: int) -> list[tuple[str, int, float, float]]:

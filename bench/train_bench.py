@@ -38,6 +38,7 @@ import numpy as np
 import torch
 
 from emdb_kg.config import preset
+from emdb_kg.machine import cpu_name, has_avx512
 from emdb_kg.perception import ClassifierBank, PerceptionConfig
 from emdb_kg.perception import fused as fused_training
 from emdb_kg.runs.experiments import run_one
@@ -80,20 +81,6 @@ def flop_count(dims: tuple[int, ...] = DIMS) -> dict[str, int]:
 
 FLOPS = flop_count()
 FLOP_PER_SAMPLE = FLOPS["total"]
-
-
-def cpu_name() -> tuple[str, bool]:
-    """The CPU's model name (/proc/cpuinfo) and whether it has AVX-512 (avx512f)."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return "unknown", False
-    name = next(
-        (ln.split(":", 1)[1].strip() for ln in text.splitlines() if ln.startswith("model name")),
-        "unknown",
-    )
-    flags = next((ln for ln in text.splitlines() if ln.startswith("flags")), "")
-    return name, "avx512f" in flags.split()
 
 
 def best_of(fn: Callable[[], object], repeats: int) -> float:
@@ -304,10 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("the fused training kernel cannot be built on this machine")
     repeats = 2 if args.quick else 5
     iters = 2000 if args.quick else 4000
-    name, avx512 = cpu_name()
-    print(
-        f"CPU: {name} (AVX-512: {'yes' if avx512 else 'no'}); torch {torch.__version__}, 1 thread"
-    )
+    avx512 = "yes" if has_avx512() else "no"
+    print(f"CPU: {cpu_name()} (AVX-512: {avx512}); torch {torch.__version__}, 1 thread")
     f = FLOPS
     print(
         f"FLOP per sample and step through {'-'.join(map(str, DIMS))}: forward {f['forward']:,},"

@@ -25,9 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from memory_bench import cpu_name
+from emdb_kg.machine import cpu_name
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
@@ -101,7 +99,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--cap", type=float, default=240.0, help="seconds for each command")
     args = parser.parse_args()
-    print(f"CPU: {cpu_name()}, {os.cpu_count()} cores; load average {os.getloadavg()[0]:.1f}")
+    print(f"CPU: {cpu_name()}; load average {os.getloadavg()[0]:.1f}")
     ntriples, namespace = run_memory()
     cli = [PYTHON, "-m", "emdb_kg"]
     header = f"{'command':<22} {'triples':>10} {'MB':>6} {'wall s':>8} {'CPU s':>7}"

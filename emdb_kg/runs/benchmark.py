@@ -45,7 +45,6 @@ import csv
 import io
 import json
 import math
-import platform
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
@@ -58,6 +57,7 @@ from emdb_kg import durable
 from emdb_kg.config import ABLATIONS, preset
 from emdb_kg.errors import ConfigError, InputError
 from emdb_kg.loop.world import World
+from emdb_kg.machine import cpu_name
 from emdb_kg.runs.checkpoint import checkpoint_folders
 from emdb_kg.runs.experiments import run_one, write_run
 from emdb_kg.runs.metering import Episode, Meter, MeteredWorld, RunSeries
@@ -115,17 +115,6 @@ class BenchmarkConfig:
             raise ConfigError(
                 f"methods are among {', '.join(METHODS)}, not {', '.join(unknown) or 'none'}"
             )
-
-
-def cpu_name() -> str:
-    """The processor's model name (from ``/proc/cpuinfo`` where there is one)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text(encoding="utf-8").splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def steps_to_success(
