@@ -2,7 +2,8 @@
 goal's source of activation.
 
 Starts DoorKey-5x5 (DoorKey's objects, as the transfer benchmark sees it) from a run's
-memory (``FROM``, an ``emdb/lifelong/seed-N`` folder of an Unlock benchmark) and runs
+memory (``FROM``, an ``emdb/lifelong/seed-N`` folder of an Unlock benchmark; without it,
+from an empty memory, as the transfer's baseline runs) and runs
 ``--episodes`` episodes of ``lifelong`` with ``--seed``. Every time the agent chooses
 ``--policy`` (default ``drop``, the half of the pick-up-and-drop loop that traps the
 transfer's failing runs), it takes, among that policy's C-Nodes, the one most active by
@@ -102,7 +103,7 @@ def _label(agent: Agent, iri: URIRef) -> str:
 
 
 def pull(
-    source: Path,
+    source: Path | None,
     seed: int,
     episodes: int,
     policy: str,
@@ -162,7 +163,13 @@ def pull(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("source", type=Path, help="an Unlock run's emdb/lifelong/seed-N folder")
+    parser.add_argument(
+        "source",
+        type=Path,
+        nargs="?",
+        default=None,
+        help="an Unlock run's emdb/lifelong/seed-N folder (none: an empty memory)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--policy", default="drop")

@@ -49,3 +49,15 @@ def test_every_choice_of_the_policy_is_counted_once_by_goal_and_by_source(
     ends = ("its drive", "its floor", "nothing")
     assert all(line.rsplit(": ", 1)[0].endswith(ends) for line in chains)
     assert file_digests(tmp_path) == before
+
+
+def test_without_a_memory_the_pull_starts_from_an_empty_one() -> None:
+    """No source: the run starts empty, as the transfer's baseline runs do, and its choices
+    are counted the same way (its first choices are the softmax's: no C-Node yet)."""
+    lines = transfer_choice_pull.pull(None, 0, 5, "pick_up")
+    heading = re.fullmatch(
+        r"5 DoorKey episodes \(success [01]\.\d\d\): (\d+) of (\d+) choices are pick_up", lines[0]
+    )
+    assert heading is not None and 0 < int(heading[1]) <= int(heading[2])
+    by_goal = sum(int(line.rsplit(": ", 1)[1]) for line in lines[1:] if line.startswith("  by "))
+    assert by_goal == int(heading[1])
