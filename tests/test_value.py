@@ -7,6 +7,7 @@ module step by step, so that each rule is checked on the histories that define i
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from emdb_kg.loop import value as value_module
 from emdb_kg.loop.agent import Agent
 from emdb_kg.loop.effectance import ExternalEffectance
 from emdb_kg.loop.learning import Step
-from emdb_kg.loop.value import GoalValues, ValueConfig, link_value
+from emdb_kg.loop.value import GoalValues, ValueConfig, held_share, link_value
 from emdb_kg.memory.vocab import EMDB
 from emdb_kg.runs.experiments import run_one
 from tests.helpers import fruit_shop_agent
@@ -156,6 +157,122 @@ def test_a_retired_link_returns_when_the_evidence_changes() -> None:
     (row_written,) = [r for r in agent.ltm.query("goal_values").values() if r["kind"] == "link"]
     assert row_written["retired"] in (False, "false")
     assert 0.5 < float(row_written["value"]) <= 1.0
+
+
+def _spans(draws: list[tuple[int, int]], last_holds: bool) -> list[list[float]]:
+    """A trial's reaches from (steps after the last one was left, steps it holds): each is
+    left before the next reach; the last holds to the end if ``last_holds``."""
+    spans: list[list[float]] = []
+    left = 0.0
+    for gap, holds in draws:
+        reach = left + gap
+        left = reach + holds
+        spans.append([reach, left])
+    if last_holds:
+        spans[-1][1] = math.inf
+    return spans
+
+
+_REACHES = st.tuples(
+    st.lists(st.tuples(st.integers(1, 4), st.integers(0, 4)), min_size=1, max_size=8),
+    st.booleans(),
+)
+_REWARDS = st.lists(st.integers(1, 60), max_size=10, unique=True).map(sorted)
+
+
+@given(st.integers(1, 40), _REWARDS)
+def test_one_reach_held_to_the_end_follows_by_the_first_reach_rule(
+    reach: int, rewards: list[int]
+) -> None:
+    """A sub-goal reached once and never left hands over exactly when the upstream reward
+    comes at its step or later, as the first-reach rule counts."""
+    assert held_share([[reach, math.inf]], rewards) == float(any(s >= reach for s in rewards))
+
+
+@given(_REACHES, _REWARDS)
+@settings(max_examples=200)
+def test_a_reach_counts_only_while_it_holds(
+    reaches: tuple[list[tuple[int, int]], bool], rewards: list[int]
+) -> None:
+    """The share lies in [0, 1] in steps of one reach; a reach held up to the next counts
+    at least as often as one left earlier; no upstream reward, no share; a reward at a
+    reach's own step counts for it, one after the step that left it does not."""
+    spans = _spans(*reaches)
+    share = held_share(spans, rewards)
+    assert 0.0 <= share <= 1.0
+    assert share * len(spans) == pytest.approx(round(share * len(spans)))
+    assert held_share(spans, []) == 0.0
+    for i, (reach, left) in enumerate(spans):
+        longer = [list(r) for r in spans]
+        longer[i][1] = spans[i + 1][0] - 1 if i + 1 < len(spans) else math.inf
+        assert held_share(longer, rewards) >= share
+        assert held_share([[reach, left]], [int(reach)]) == 1.0
+        if left != math.inf:
+            assert held_share([[reach, left]], [int(left) + 1]) == 0.0
+
+
+def _held_trial(agent: Agent, values: GoalValues, steps: list[tuple[list[int], list[int]]]) -> None:
+    """One trial whose steps rewarded the given goal positions and left the given ones
+    (``ValueConfig.holding``), then the mission, its end."""
+    for goals, left in steps:
+        values.reached(goals, [], left)
+    values.reached([], ["classify"])
+    agent.trial += 1
+    values.end_trial(agent)
+
+
+def test_a_link_whose_subgoal_is_undone_before_the_upstream_reward_is_retired_by_holding() -> None:
+    """The child is reached, then left, and only then the parent rewarded, in every trial:
+    by the first reach the link keeps its full share; with holding it is retired. A child
+    that holds until the parent comes keeps the full share either way."""
+    for holding, undone, kept in ((False, True, True), (True, True, False), (True, False, True)):
+        agent, values, parent, child = _agent(links=True, holding=holding)
+        for _ in range(30):
+            if undone:
+                _held_trial(agent, values, [([child], []), ([], [child]), ([parent], [])])
+            else:
+                _held_trial(agent, values, [([child], []), ([parent], [child])])
+        factor = _link_factor(agent, values, child)
+        if kept:
+            assert factor > 0.9
+        else:
+            row = values.links.index[f"{agent.view.goals[child]} {agent.view.goals[parent]}"]
+            assert values.links.retired[row] and factor == 0.0
+
+
+def test_a_top_down_reach_is_left_when_its_class_falls_under_one_minus_delta() -> None:
+    """Observed step by step, a top-down goal's class rising by the delta reaches it, and
+    falling under 1 - delta leaves it; an effect that goes away leaves its goal."""
+    agent, values, parent, child = _agent(links=True, holding=True)
+    k = int(agent.view.goal_class[child])
+    state = np.zeros_like(agent.state)
+    raised = state.copy()
+    raised[HAND] = 1.0
+
+    def step(classes: tuple[float, float], before: np.ndarray, after: np.ndarray) -> None:
+        acts = [np.zeros(len(agent.bank), dtype=np.float32) for _ in classes]
+        for a, c in zip(acts, classes, strict=True):
+            a[k] = c
+        values.observe(
+            agent,
+            Step(
+                before=before,
+                classes_before=acts[0],
+                goals_before=np.zeros(len(agent.view.goals)),
+                cnodes_before=np.zeros(len(agent.view.cnodes)),
+                drives_before={},
+                executed=agent.domain[0],
+                after=after,
+                classes_after=acts[1],
+            ),
+        )
+
+    step((0.0, 0.9), state, raised)  # both reached
+    step((0.9, 0.6), raised, raised)  # the class is over 1 - delta: still held
+    step((0.6, 0.4), raised, state)  # both left
+    step((0.4, 0.95), state, state)  # the child again
+    assert values._spans[child] == [[1, 3], [4, math.inf]]
+    assert values._spans[parent] == [[1, 3]]
 
 
 @given(st.floats(0, 100), st.floats(0, 1), st.floats(0, 100), st.floats(0, 1), st.floats(0, 1))

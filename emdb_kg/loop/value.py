@@ -43,6 +43,17 @@ whose P-Node is already active, so its activation cannot rise by the delta) is
 *satisfied*: it brings nothing now, so it takes no activation and passes none to its
 sub-goals (``satisfied``).
 
+**Holding** (``holding``, a switch of its own, off in every preset). The lift asks
+whether u comes after c at all; a sub-goal that the robot reaches and then undoes (drop
+the key, pick it up again) still sees u later, by another way, as often as u comes at
+all, and keeps its full share while it loops. With ``holding``, a trial's following is
+the share of c's reaches that handed the state over (:func:`held_share`): u's reward came
+at the reach's step or later, while the reach still held (a top-down goal's class stays at
+1 - delta or more, an effect stays present) and before c was reached again. A link is
+made because u's C-Nodes apply where c is reached, so a step towards u hands over at
+almost every reach, and an undo at none. The trials without u, and a carried link's
+trust, are counted as before.
+
 **Measured links** (``links``). Bottom-up discovery links a goal under another when
 its classifier estimates say that reaching the first puts the robot where the second's
 C-Nodes apply; some such pairs it never links (a goal "door opened or closed" is not
@@ -135,6 +146,7 @@ for a carried goal that misreads the new task narrows the goal above it too.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -152,7 +164,7 @@ if TYPE_CHECKING:
     from emdb_kg.loop.effectance import EffectRule
     from emdb_kg.loop.learning import Step
 
-__all__ = ["GoalValues", "ValueConfig", "clearly_best", "link_value"]
+__all__ = ["GoalValues", "ValueConfig", "clearly_best", "held_share", "link_value"]
 
 
 @dataclass(frozen=True)
@@ -163,6 +175,11 @@ class ValueConfig:
     """Value every goal and link from the trials; links carry activation by their value;
     what stays worthless is retired; an effect goal's hand-overs to a mission are
     measured links where the graph brings it nothing."""
+    holding: bool = False
+    """Value a link by the share of its sub-goal's reaches that handed the state over to
+    the upstream goal (its reward came while the reach still held, :func:`held_share`),
+    not by whether the upstream reward came at all after the first reach. Read only with
+    ``links``."""
     satisfied: bool = False
     """A goal whose reward cannot come from the current state takes no activation."""
     fade: bool = False
@@ -232,6 +249,25 @@ def link_value(
     return np.asarray((n1 * estimate + prior_trials * np.asarray(prior)) / (n1 + prior_trials))
 
 
+def held_share(reaches: Sequence[Sequence[float]], rewards: Sequence[float]) -> float:
+    """The share of a sub-goal's ``reaches`` in a trial (each [the step that rewarded it,
+    the step whose state no longer held it, inf if it held to the end], ascending) that
+    handed the state over: an upstream reward (``rewards``, the steps of the upstream
+    goal's rewards, ascending) came at the reach's step or later, no later than the step
+    that left it, and before the next reach. What ``ValueConfig.holding`` counts as a
+    trial's following: a reach that is undone before the upstream goal comes brings it
+    nothing, however often the upstream goal comes later by another way."""
+    if not reaches:
+        raise ValueError("a share of no reaches")
+    handed = 0
+    for i, (step, left) in enumerate(reaches):
+        end = left if i + 1 == len(reaches) else min(left, reaches[i + 1][0] - 1)
+        j = bisect.bisect_left(rewards, step)
+        if j < len(rewards) and rewards[j] <= end:
+            handed += 1
+    return handed / len(reaches)
+
+
 def clearly_best(
     mean: Sequence[float], error: Sequence[float], policies: Sequence[int], margin: float
 ) -> int | None:
@@ -281,13 +317,18 @@ class _Evidence:
     def add(
         self, rows: np.ndarray, reached: np.ndarray, followed: np.ndarray, upstream: np.ndarray
     ) -> None:
-        """One trial's evidence for ``rows``: whether each was reached, whether its upstream
-        reward followed the first reach, whether the upstream reward came at all."""
+        """One trial's evidence for ``rows``: whether each was reached, how far its upstream
+        reward followed it (1 or 0: at or after its first reach; a link's, with
+        ``ValueConfig.holding``: the share of its reaches it followed while they held; 0
+        where the item was not reached), whether the upstream reward came at all."""
         trial = np.ones_like(reached)
         np.add.at(
             self.counts,
             rows,
-            np.stack([reached, reached & followed, trial, upstream], axis=1).astype(np.float64),
+            np.stack(
+                [reached.astype(np.float64), followed, trial, upstream.astype(np.float64)],
+                axis=1,
+            ),
         )
 
     def values(self, prior_trials: float) -> np.ndarray:
@@ -380,8 +421,11 @@ class GoalValues:
         self._goal_values = np.zeros(0)
         self._fade: dict[str, float] = {}
         self._history: dict[str, list[float]] = {}
-        self._first: dict[int, int] = {}
-        self._last: dict[int, int] = {}
+        self._spans: dict[int, list[list[float]]] = {}
+        """Per goal position: every reach of this trial, as [the step that rewarded it, the
+        step whose state no longer held it (inf while it holds)], ascending."""
+        self._holding: set[int] = set()
+        """The goals whose latest reach still holds (read with ``ValueConfig.holding``)."""
         self._mission_last: dict[str, int] = {}
         self._step = 0
         self._carried_prior = 1.0
@@ -453,10 +497,9 @@ class GoalValues:
             topdown_rule=cast(InternalEffectance, agent.internal[InternalEffectance.name]),
         )
         if old is not None:  # this trial's reaches move to the new positions
-            moved = {str(old.view.goals[g]): s for g, s in self._first.items()}
-            self._first = {layout.goal_index[k]: s for k, s in moved.items()}
-            moved = {str(old.view.goals[g]): s for g, s in self._last.items()}
-            self._last = {layout.goal_index[k]: s for k, s in moved.items()}
+            moved = {str(old.view.goals[g]): s for g, s in self._spans.items()}
+            self._spans = {layout.goal_index[k]: s for k, s in moved.items()}
+            self._holding = {layout.goal_index[str(old.view.goals[g])] for g in self._holding}
         self._layout = layout
         self._refresh_values()
         return layout
@@ -699,7 +742,8 @@ class GoalValues:
         layout = self.layout(agent)
         reached = _reached(agent, layout, step)
         missions = [m for m, rewarded in step.drive_rewards.items() if rewarded]
-        self.reached(reached, missions)
+        left = self._left(layout, step) if self.config.holding and self._holding else []
+        self.reached(reached, missions, left)
         self._observe_handoffs(layout, reached)
 
     def _observe_handoffs(self, layout: _Layout, reached: list[int]) -> None:
@@ -723,13 +767,33 @@ class GoalValues:
                 self._reaches[key] = self._reaches.get(key, 0.0) + 1.0
                 self._waiting.add(key)
 
-    def reached(self, goals: list[int], missions: list[str]) -> None:
+    def _left(self, layout: _Layout, step: Step) -> list[int]:
+        """The goals whose latest reach held before the step and no longer holds after it:
+        a top-down goal's class fell under 1 - delta (where its goal would be satisfied), an
+        effect is no longer present. (A mission's reach holds to the trial's end.)"""
+        view, rule, top = layout.view, layout.rule, 1.0 - layout.topdown_delta
+        derived, effects = view.goal_derived, dict(view.effect_goals)
+        after, classes = step.after, step.classes_after
+        left = []
+        for g in sorted(self._holding):
+            if derived[g] is not None:
+                if classes[view.goal_class[g]] < top:
+                    left.append(g)
+            elif g in effects and not rule.present(after[effects[g]]):
+                left.append(g)
+        return left
+
+    def reached(self, goals: list[int], missions: list[str], left: Sequence[int] = ()) -> None:
         """One more step of the trial, which rewarded ``goals`` (positions in the current
-        view) and the drives of ``missions``."""
+        view) and the drives of ``missions``, and whose state no longer holds the latest
+        reach of the goals ``left``."""
         self._step += 1
+        for g in left:
+            self._spans[g][-1][1] = self._step
+            self._holding.discard(g)
         for g in goals:
-            self._first.setdefault(g, self._step)
-            self._last[g] = self._step
+            self._spans.setdefault(g, []).append([self._step, math.inf])
+            self._holding.add(g)
         for mission in missions:
             self._mission_last[mission] = self._step
 
@@ -743,24 +807,25 @@ class GoalValues:
             n = len(view.goals)
             first = np.full(n, np.inf)
             last = np.full(n, -np.inf)
-            for g, s in self._first.items():
-                first[g] = s
-            for g, s in self._last.items():
-                last[g] = s
+            for g, spans in self._spans.items():
+                first[g] = spans[0][0]
+                last[g] = spans[-1][0]
             self.links.counts *= cfg.decay
             self.goals.counts *= cfg.decay
             child, parent = layout.link_child, layout.link_parent
             reached = np.isfinite(first[child])
-            self.links.add(
-                layout.link_rows, reached, last[parent] >= first[child], np.isfinite(last[parent])
-            )
+            if cfg.holding:
+                followed = self._held_shares(layout)
+            else:
+                followed = (reached & (last[parent] >= first[child])).astype(np.float64)
+            self.links.add(layout.link_rows, reached, followed, np.isfinite(last[parent]))
             missions = [self._mission_last.get(m, -math.inf) for m in self.missions]
             mission_last = max(missions, default=-math.inf)
             reached_g = np.isfinite(first)
             self.goals.add(
                 layout.goal_rows,
                 reached_g,
-                mission_last >= first,
+                (reached_g & (mission_last >= first)).astype(np.float64),
                 np.full(n, np.isfinite(mission_last)),
             )
             self._decay_handoffs()
@@ -771,8 +836,22 @@ class GoalValues:
         if cfg.returns:
             self._end_returns()
         self.version += 1  # what is kept by version (factors, hand-overs, floor scales) is stale
-        self._first, self._last, self._mission_last, self._step = {}, {}, {}, 0
+        self._spans, self._holding, self._mission_last, self._step = {}, set(), {}, 0
         self._waiting = set()
+
+    def _held_shares(self, layout: _Layout) -> np.ndarray:
+        """Per link: the share of its sub-goal's reaches in this trial that handed the state
+        over to the upstream goal (:func:`held_share`; 0 where the sub-goal was not
+        reached)."""
+        spans = self._spans
+        shares = np.zeros(len(layout.link_child))
+        for i, (c, u) in enumerate(
+            zip(layout.link_child.tolist(), layout.link_parent.tolist(), strict=True)
+        ):
+            reaches = spans.get(c)
+            if reaches:
+                shares[i] = held_share(reaches, [r for r, _ in spans.get(u, [])])
+        return shares
 
     def _retire(self, agent: Agent, layout: _Layout) -> None:
         """Retire what stays worthless over enough evidence; restore what climbs back."""
