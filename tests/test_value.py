@@ -8,6 +8,7 @@ module step by step, so that each rule is checked on the histories that define i
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,7 +17,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rdflib import URIRef
 
-from emdb_kg.config import ABLATIONS, METHODS, PAPER_METHODS, VALUE_MECHANISMS, MethodConfig, preset
+from emdb_kg.config import (
+    ABLATIONS,
+    METHODS,
+    PAPER_METHODS,
+    VALUE_MECHANISMS,
+    MethodConfig,
+    load_config,
+    preset,
+)
 from emdb_kg.loop import learning
 from emdb_kg.loop import value as value_module
 from emdb_kg.loop.agent import Agent
@@ -741,3 +750,12 @@ def test_explain_gives_the_point_to_the_most_active_rewarded_goals_cnode(
         candidates.sort(key=lambda c: -cnode_acts[c])
     expected = [int(view.pnode_class[view.cnode_pnode[c]]) for c in candidates[:1]]
     assert pointed == expected
+
+
+def test_the_holding_config_is_lifelong_with_holding_alone() -> None:
+    """bench/holding.toml, the screen's setting, differs from ``lifelong`` in the one
+    switch."""
+    path = Path(__file__).parent.parent / "bench" / "holding.toml"
+    config = load_config(path)
+    assert config.value.holding and not preset("lifelong").value.holding
+    assert config.replace(value=preset("lifelong").value) == preset("lifelong")
