@@ -24,18 +24,16 @@ Run: ``python bench/choice_trace.py --seed 27 --episodes 1011 --show 1008-1011
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
 from rdflib.namespace import RDFS
 
-from emdb_kg.config import preset
 from emdb_kg.loop.agent import Agent
-from emdb_kg.runs.experiments import run_one
-from emdb_kg.runs.worlds import make_world
 
-WORLD = "minigrid:MiniGrid-DoorKey-5x5-v0"
-OPTIONS = {"objects": "key,door,goal"}
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from transfer_choice_pull import run_arguments, run_watched
 
 
 def where(env: Any) -> str:
@@ -73,11 +71,9 @@ def trace(
 ) -> list[str]:
     """The lines for the episodes ``show`` of one run (module docstring)."""
     lines: list[str] = []
-    select = Agent.select_policy
     first, last = show
 
-    def traced(agent: Agent, acts: dict[str, float]) -> str:
-        chosen = select(agent, acts)
+    def traced(agent: Agent, acts: dict[str, float], chosen: str) -> None:
         if first <= agent.trial <= last:
             world: Any = agent.world  # a MiniGrid world, whose env is the gymnasium one
             env = world.env.unwrapped
@@ -89,14 +85,8 @@ def trace(
                 + " | "
                 + _goal_parts(agent, goals)
             )
-        return chosen
 
-    doorkey = make_world(WORLD, trials=episodes, options=OPTIONS)
-    Agent.select_policy = traced  # type: ignore[method-assign,assignment]
-    try:
-        result = run_one(preset(method), seed, trials=episodes, world=doorkey, from_memory=source)
-    finally:
-        Agent.select_policy = select  # type: ignore[method-assign]
+    result = run_watched(traced, source, seed, episodes, method)
     shown = result.trials[first - 1 : last]
     lines.append(
         "episodes {}-{}: {}".format(
@@ -116,15 +106,7 @@ def _span(text: str) -> tuple[int, int]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument(
-        "source",
-        type=Path,
-        nargs="?",
-        default=None,
-        help="a run's emdb/<method>/seed-N folder (none: an empty memory)",
-    )
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--episodes", type=int, default=100)
+    run_arguments(parser, "a run's emdb/<method>/seed-N folder (none: an empty memory)")
     parser.add_argument("--show", type=_span, required=True, help="episodes A-B (1-based)")
     parser.add_argument("--goals", default="", help="comma-separated label prefixes")
     parser.add_argument("--method", default="lifelong")

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +39,7 @@ from rdflib.namespace import RDFS
 
 from emdb_kg.config import preset
 from emdb_kg.loop.agent import Agent
-from emdb_kg.runs.experiments import run_one
+from emdb_kg.runs.experiments import RunResult, run_one
 from emdb_kg.runs.worlds import make_world
 
 WORLD = "minigrid:MiniGrid-DoorKey-5x5-v0"
@@ -117,18 +118,16 @@ def pull(
     chains: Counter[str] = Counter()
     sources: Counter[tuple[str, str]] = Counter()
     choices: Counter[str] = Counter()
-    select = Agent.select_policy
 
-    def counted(agent: Agent, acts: dict[str, float]) -> str:
-        chosen = select(agent, acts)
+    def counted(agent: Agent, acts: dict[str, float], chosen: str) -> None:
         choices[chosen] += 1
         if chosen != policy or chosen not in agent.domain:
-            return chosen
+            return
         view = agent.view
         mine = np.flatnonzero(view.cnode_policy == agent.domain.index(policy))
         if not len(mine):
             goals[NONE] += 1
-            return chosen
+            return
         valued = agent.valued_goal_activations(agent._classes)
         act = valued[view.cnode_goal[mine]] * agent._classes[view.cnode_class[mine]]
         g = int(view.cnode_goal[mine[int(np.argmax(act))]])
@@ -138,14 +137,8 @@ def pull(
         sources[(label, _source_of(agent, g, valued, walk))] += 1
         if chain:
             chains[_chain_of(agent, g, valued, walk)] += 1
-        return chosen
 
-    world = make_world(WORLD, trials=episodes, options=options or OPTIONS)
-    Agent.select_policy = counted  # type: ignore[method-assign,assignment]
-    try:
-        result = run_one(preset("lifelong"), seed, trials=episodes, world=world, from_memory=source)
-    finally:
-        Agent.select_policy = select  # type: ignore[method-assign]
+    result = run_watched(counted, source, seed, episodes, options=options)
     success = sum(r.success for r in result.trials) / max(1, len(result.trials))
     total = sum(choices.values())
     lines = [
@@ -161,17 +154,42 @@ def pull(
     return lines
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument(
-        "source",
-        type=Path,
-        nargs="?",
-        default=None,
-        help="an Unlock run's emdb/lifelong/seed-N folder (none: an empty memory)",
-    )
+def run_watched(
+    watch: Callable[[Agent, dict[str, float], str], None],
+    source: Path | None,
+    seed: int,
+    episodes: int,
+    method: str = "lifelong",
+    options: dict[str, str] | None = None,
+) -> RunResult:
+    """``episodes`` episodes of ``method`` in DoorKey (``options``: DoorKey's objects), from
+    the memory ``source`` or an empty one, calling ``watch(agent, activations, chosen)``
+    after every choice the agent makes."""
+    select = Agent.select_policy
+
+    def watched(agent: Agent, acts: dict[str, float]) -> str:
+        chosen = select(agent, acts)
+        watch(agent, acts, chosen)
+        return chosen
+
+    world = make_world(WORLD, trials=episodes, options=options or OPTIONS)
+    Agent.select_policy = watched  # type: ignore[method-assign,assignment]
+    try:
+        return run_one(preset(method), seed, trials=episodes, world=world, from_memory=source)
+    finally:
+        Agent.select_policy = select  # type: ignore[method-assign]
+
+
+def run_arguments(parser: argparse.ArgumentParser, source: str) -> None:
+    """The arguments of a watched run: its memory (``source``: the help), seed, episodes."""
+    parser.add_argument("source", type=Path, nargs="?", default=None, help=source)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=100)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    run_arguments(parser, "an Unlock run's emdb/lifelong/seed-N folder (none: an empty memory)")
     parser.add_argument("--policy", default="drop")
     parser.add_argument(
         "--chain", action="store_true", help="also each choice's sources up to a drive or floor"

@@ -12,6 +12,7 @@ from emdb_kg.runs.worlds import make_world
 from tests.helpers import bench_module
 
 choice_trace = bench_module("choice_trace")
+pull = bench_module("transfer_choice_pull")
 
 LINE = re.compile(
     r"(\d+) at \(\d,\d\) facing [0-3], carrying (key|-), door (open|locked|closed|-) -> "
@@ -24,7 +25,7 @@ def test_one_line_per_choice_of_the_shown_episodes_and_their_outcomes() -> None:
     gives it iterations (the same seed, the same run), each line in the documented shape,
     and the outcomes line agrees with the record."""
     lines = choice_trace.trace(None, 0, 3, (2, 3), ["Key"])
-    world = make_world(choice_trace.WORLD, trials=3, options=choice_trace.OPTIONS)
+    world = make_world(pull.WORLD, trials=3, options=pull.OPTIONS)
     record = run_one(preset("lifelong"), 0, trials=3, world=world).trials
     steps = lines[:-1]
     matches = [LINE.fullmatch(line) for line in steps]
