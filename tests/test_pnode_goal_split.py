@@ -53,13 +53,16 @@ def test_runs_are_grouped_by_whether_the_pnode_became_a_goal(tmp_path: Path) -> 
     (tmp_path / "table.json").write_text(json.dumps({"methods": {"lifelong": {"runs": runs}}}))
     lines = split.split(tmp_path, "lifelong", "Door opened or closed", "toggle")
     assert lines[0] == (
-        "seed 1: P-Node confidence 1.00, a goal; last 100 success 1.00, 5.00 policy steps"
+        "seed 1: P-Node confidence 1.00, a goal; last 100 success 1.00, 5.00 policy steps; "
+        "1 confident toggle C-Nodes"
     )
     assert lines[1] == (
-        "seed 2: P-Node confidence 0.40, no goal; last 100 success 0.50, 9.00 policy steps"
+        "seed 2: P-Node confidence 0.40, no goal; last 100 success 0.50, 9.00 policy steps; "
+        "0 confident toggle C-Nodes"
     )
     assert lines[2].startswith("with the goal: 1 runs; last 100 success 1.000, 5.00 primitive")
     assert lines[3] == (
         "without the goal: 1 runs; last 100 success 0.500, 9.00 primitive and 9.00 policy "
-        "steps per episode; worst 100-episode window 0.25 (mean over the runs 0.250)"
+        "steps per episode; worst 100-episode window 0.25 (mean over the runs 0.250); "
+        "0.00 confident toggle C-Nodes a run"
     )
