@@ -81,3 +81,18 @@ def taught_bank(model: str = "torch-mlp", seed: int = 3, dim: int = 10) -> Class
             bank.add_sample(k, x, bool(x[k] > 0.5))
     bank.train_pending()
     return bank
+
+
+def write_episodes(
+    folder: Path, seed: int, won: list[int], *, steps: int = 5, method: str = "lifelong"
+) -> None:
+    """A benchmark run's episodes file (``episodes/<method>-seed<N>.csv``, the columns
+    ``emdb-kg benchmark`` writes): success per episode as ``won``, ``steps`` primitive and
+    policy steps each."""
+    (folder / "episodes").mkdir(parents=True, exist_ok=True)
+    header = (
+        "episode,primitive_steps,policy_steps,success,optimum,optimum_primitive,"
+        "spent,idle_steps,uses"
+    )
+    rows = [header] + [f"{i + 1},{steps},{steps},{w},3,5,3,0,0:3" for i, w in enumerate(won)]
+    (folder / "episodes" / f"{method}-seed{seed}.csv").write_text("\n".join(rows) + "\n")

@@ -7,19 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from tests.helpers import bench_module
+from tests.helpers import bench_module, write_episodes
 
 paired_success = bench_module("paired_success")
 
 
 def _episodes(folder: Path, seed: int, won: list[int], method: str = "lifelong") -> None:
-    (folder / "episodes").mkdir(parents=True, exist_ok=True)
-    header = (
-        "episode,primitive_steps,policy_steps,success,optimum,optimum_primitive,"
-        "spent,idle_steps,uses"
-    )
-    rows = [header] + [f"{i + 1},5,3,{w},3,5,3,0,0:3" for i, w in enumerate(won)]
-    (folder / "episodes" / f"{method}-seed{seed}.csv").write_text("\n".join(rows) + "\n")
+    write_episodes(folder, seed, won, method=method)
 
 
 def test_the_seeds_both_versions_ran_are_paired(tmp_path: Path) -> None:

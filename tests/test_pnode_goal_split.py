@@ -10,7 +10,7 @@ from rdflib import Graph, Literal, Namespace
 from rdflib.namespace import RDFS
 
 from emdb_kg.memory.vocab import EMDB
-from tests.helpers import bench_module
+from tests.helpers import bench_module, write_episodes
 
 split = bench_module("pnode_goal_split")
 MEM = Namespace("https://example.org/mem/")
@@ -21,13 +21,7 @@ def _run(
 ) -> None:
     """A run's episodes and a memory with the door's toggle C-Node; its P-Node has the
     confidence given and, if ``made``, a top-down goal derived from it."""
-    (folder / "episodes").mkdir(parents=True, exist_ok=True)
-    header = (
-        "episode,primitive_steps,policy_steps,success,optimum,optimum_primitive,"
-        "spent,idle_steps,uses"
-    )
-    rows = [header] + [f"{i + 1},{steps},{steps},{w},3,5,3,0,0:3" for i, w in enumerate(won)]
-    (folder / "episodes" / f"lifelong-seed{seed}.csv").write_text("\n".join(rows) + "\n")
+    write_episodes(folder, seed, won, steps=steps)
     graph = Graph()
     graph.add((MEM.door, RDFS.label, Literal("Door opened or closed")))
     graph.add((MEM.c1, EMDB.hasGoal, MEM.door))
