@@ -372,6 +372,8 @@ class _Layout:
     """(C-Node, its goal, its P-Node's class) of every C-Node of a mission goal."""
     is_effect: np.ndarray
     """(G,) bool: the environment-effect goals."""
+    effect_dimension: dict[int, int]
+    """Each effect goal's perceived dimension (what :meth:`GoalValues._left` reads)."""
     goal_keys: list[str]
     """Every goal's IRI as a string, the key of its evidence ..."""
     goal_index: dict[str, int]
@@ -485,6 +487,7 @@ class GoalValues:
                 if missions[g]
             ],
             is_effect=is_effect,
+            effect_dimension=dict(view.effect_goals),
             goal_keys=goal_keys,
             goal_index={k: g for g, k in enumerate(goal_keys)},
             cnode_keys=[str(c) for c in view.cnodes],
@@ -742,7 +745,7 @@ class GoalValues:
         layout = self.layout(agent)
         reached = _reached(agent, layout, step)
         missions = [m for m, rewarded in step.drive_rewards.items() if rewarded]
-        left = self._left(layout, step) if self.config.holding and self._holding else []
+        left = self._left(layout, step) if self._holding else []
         self.reached(reached, missions, left)
         self._observe_handoffs(layout, reached)
 
@@ -772,7 +775,7 @@ class GoalValues:
         a top-down goal's class fell under 1 - delta (where its goal would be satisfied), an
         effect is no longer present. (A mission's reach holds to the trial's end.)"""
         view, rule, top = layout.view, layout.rule, 1.0 - layout.topdown_delta
-        derived, effects = view.goal_derived, dict(view.effect_goals)
+        derived, effects = view.goal_derived, layout.effect_dimension
         after, classes = step.after, step.classes_after
         left = []
         for g in sorted(self._holding):
@@ -793,7 +796,8 @@ class GoalValues:
             self._holding.discard(g)
         for g in goals:
             self._spans.setdefault(g, []).append([self._step, math.inf])
-            self._holding.add(g)
+        if self.config.holding:
+            self._holding.update(goals)
         for mission in missions:
             self._mission_last[mission] = self._step
 
