@@ -118,6 +118,14 @@ class MethodConfig:
     C-Node of that policy, or never teaches it the states the other's covers;
     ``lifelong``'s ``explain``)."""
 
+    confidence_by_prediction: bool = False
+    """A P-Node's confidence counts an antipoint as a miss only where its class predicted the
+    state inside (over ``antipoint_threshold``, where the antipoint also trains it); the
+    reference counts every antipoint, so a C-Node whose policy is tried, and fails, near its
+    class's border keeps a confidence near the share of its points however well its class
+    reads those states as outside, and top-down discovery never makes its P-Node a goal
+    (``lifelong``'s ``confidence``; ``docs/results/holding/``)."""
+
     # --- transfer
     hold_carried_inputs: bool = False
     """In a memory carried into a new task, every class it brings reads (and learns from)
@@ -187,11 +195,12 @@ class MethodConfig:
 VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
 """The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
 
-LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain", "held", "meaning")
+LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain", "confidence", "held", "meaning")
 """Every mechanism ``lifelong`` adds to ``combined``: the value switches, ``chains``
 (top-down discovery's chains of any depth; ``combined`` keeps the paper's depth 1),
 ``explain`` (every rewarded goal explained: the point to the most active rewarded goal's
-C-Node, a C-Node for a rewarded goal the executed policy has none for), ``held`` (a
+C-Node, a C-Node for a rewarded goal the executed policy has none for), ``confidence``
+(a P-Node's confidence misses only the antipoints its class predicted inside), ``held`` (a
 carried memory's classes read what their old task never varied at its old value) and
 ``meaning`` (a carried memory's top-down goals keep the class they were carried with);
 only a run from a carried memory is changed by the last two."""
@@ -199,7 +208,7 @@ only a run from a carried memory is changed by the last two."""
 
 def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
     """``combined`` with ``mechanisms`` of ``lifelong``'s on (value switches, ``chains``,
-    ``explain``, ``held``, ``meaning``)."""
+    ``explain``, ``confidence``, ``held``, ``meaning``)."""
     switches = {m: True for m in mechanisms if m in VALUE_MECHANISMS}
     depth = None if "chains" in mechanisms else TopDownConfig().max_chain_depth
     return MethodConfig(
@@ -207,6 +216,7 @@ def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
         value=ValueConfig(**switches),
         internal_effectance=TopDownConfig(max_chain_depth=depth),
         explain_every_reward="explain" in mechanisms,
+        confidence_by_prediction="confidence" in mechanisms,
         hold_carried_inputs="held" in mechanisms,
         keep_carried_meanings="meaning" in mechanisms,
     )

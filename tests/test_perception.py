@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from emdb_kg.errors import ConfigError
 from emdb_kg.perception import ClassifierBank, PerceptionConfig, epoch_orders, model_names
+from emdb_kg.perception.bank import PNODE_RULES
 from tests.strategies import Box, boxes, sample_inside, sample_outside, train_on_boxes
 
 SEEDS = st.integers(0, 2**31 - 1)
@@ -717,3 +718,66 @@ def test_epoch_orders_are_torchs_argsort(n: int, levels: int, seed: int) -> None
     drawn = epoch_orders(generator, 50, n)
     generator.manual_seed(seed)
     assert torch.equal(drawn, torch.rand((50, n), generator=generator).argsort(dim=1))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    labels=st.lists(st.booleans(), min_size=1, max_size=50),
+    seed=st.integers(0, 2**16),
+)
+def test_predicted_rule_counts_only_the_antipoints_read_inside(
+    labels: list[bool], seed: int
+) -> None:
+    """``history="predicted"`` is the P-Node rule except that an antipoint the class predicted at
+    or under ``antipoint_threshold`` appends nothing; what is stored and trained is the same as
+    with ``"pnode"``, which appends every sample."""
+    config = PerceptionConfig(history=8)
+    banks = {rule: ClassifierBank(config, seed=seed) for rule in PNODE_RULES}
+    for bank in banks.values():
+        bank.add_class()
+    windows: dict[str, deque[bool]] = {rule: deque(maxlen=8) for rule in PNODE_RULES}
+    rng = np.random.default_rng(seed)
+    for i, label in enumerate(labels):
+        x = rng.random(10, dtype=np.float32)
+        x[0] = 0.5 + 0.4 * (1 if label else -1) * x[0]  # points and antipoints apart on x[0]
+        ref = banks["pnode"]
+        both = (ref._has_points[0] or label) and (ref._has_antipoints[0] or not label)
+        p = float(ref.raw_predict(x)[0])
+        hit = label and bool(ref._has_antipoints[0])
+        windows["pnode"].append(hit)
+        if label or not both or p > config.antipoint_threshold:
+            windows["predicted"].append(hit)
+        for rule, bank in banks.items():
+            bank.add_sample(0, x, label, history=rule)
+            if i % 5 == 4:
+                bank.train_pending()
+            assert bank.confidence_of(0) == pytest.approx(sum(windows[rule]) / 8)
+    assert banks["pnode"].n_points(0) == banks["predicted"].n_points(0)
+    assert banks["pnode"].n_antipoints(0) == banks["predicted"].n_antipoints(0)
+    np.testing.assert_array_equal(
+        banks["pnode"].raw_predict(np.full(10, 0.3, np.float32)),
+        banks["predicted"].raw_predict(np.full(10, 0.3, np.float32)),
+    )
+
+
+def test_predicted_rule_skips_a_well_read_antipoint_and_unknown_rules_raise() -> None:
+    """A class trained to read a state as outside: an antipoint there lowers its confidence
+    under the reference's rule and leaves it under ``"predicted"``; a misspelt rule raises."""
+    confidences = {}
+    for rule in PNODE_RULES:
+        bank = ClassifierBank(PerceptionConfig(history=4), seed=0)
+        k = bank.add_class()
+        inside, outside = np.ones(10, np.float32), np.zeros(10, np.float32)
+        for _ in range(6):
+            bank.add_sample(k, inside, True, history=rule)
+            bank.add_sample(k, outside, False, history=rule)
+            bank.train_pending()
+        for _ in range(4):
+            bank.add_sample(k, inside, True, history=rule)
+        assert float(bank.raw_predict(outside)[k]) < 0.2
+        bank.add_sample(k, outside, False, history=rule)
+        confidences[rule] = bank.confidence_of(k)
+    assert confidences == {"pnode": pytest.approx(3 / 4), "predicted": pytest.approx(1.0)}
+    bank = ClassifierBank()
+    with pytest.raises(ValueError, match="history"):
+        bank.add_sample(bank.add_class(), np.zeros(10), True, history="pnodes")

@@ -12,8 +12,8 @@ the same bytes of
 ``lifelong-0`` holds the same for the lifelong method, with today's mechanisms and
 the torch kernel (:func:`portable`), over 200 trials (long enough for its measured
 links to change a choice, and for its returns to choose), recorded when its mechanisms
-last changed (``explain``: a C-Node for every rewarded goal the executed policy has none
-for): a refactor of its plug-in moves none of its numbers either.
+last changed (``confidence``: a P-Node's confidence misses only the antipoints its class
+predicted inside): a refactor of its plug-in moves none of its numbers either.
 """
 
 from __future__ import annotations

@@ -605,6 +605,7 @@ def _as_combined(config: MethodConfig) -> MethodConfig:
         value=ValueConfig(),
         internal_effectance=preset("combined").internal_effectance,
         explain_every_reward=False,
+        confidence_by_prediction=False,
         hold_carried_inputs=False,
         keep_carried_meanings=False,
     )
@@ -612,8 +613,8 @@ def _as_combined(config: MethodConfig) -> MethodConfig:
 
 def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> None:
     """The paper's methods run as they did; lifelong is combined with every mechanism on
-    (the value switches, chains of any depth, explain, held inputs, kept meanings), and each
-    ablation is combined with exactly one."""
+    (the value switches, chains of any depth, explain, confidence by prediction, held
+    inputs, kept meanings), and each ablation is combined with exactly one."""
     for name in PAPER_METHODS:
         assert not preset(name).value.any
         assert fruit_shop_agent(preset(name), trials=100).values is None
@@ -622,15 +623,18 @@ def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> Non
     assert all(getattr(lifelong.value, m) for m in VALUE_MECHANISMS)
     assert lifelong.internal_effectance.max_chain_depth is None
     assert lifelong.explain_every_reward and lifelong.hold_carried_inputs
+    assert lifelong.confidence_by_prediction
     assert lifelong.keep_carried_meanings
     assert combined.internal_effectance.max_chain_depth == 1
     assert not any(preset(name).explain_every_reward for name in PAPER_METHODS)
     assert not any(preset(name).hold_carried_inputs for name in PAPER_METHODS)
+    assert not any(preset(name).confidence_by_prediction for name in PAPER_METHODS)
     assert not any(preset(name).keep_carried_meanings for name in PAPER_METHODS)
     for name, config in ABLATIONS.items():
         switches = [getattr(config.value, m) for m in VALUE_MECHANISMS]
         switches.append(config.internal_effectance.max_chain_depth is None)
         switches.append(config.explain_every_reward)
+        switches.append(config.confidence_by_prediction)
         switches.append(config.hold_carried_inputs)
         switches.append(config.keep_carried_meanings)
         assert sum(switches) == 1, name

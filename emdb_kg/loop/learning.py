@@ -141,6 +141,7 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
             credited = max(ranked, key=lambda c: goals[view.cnode_goal[c]])
     explained: set[int] = set()
     point_added = False
+    rule = "predicted" if agent.config.confidence_by_prediction else "pnode"
     for c in mine:
         g, p = int(view.cnode_goal[c]), int(view.cnode_pnode[c])
         if step.goals_before[g] <= thr:
@@ -149,10 +150,10 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
         if g in rewarded:
             explained.add(g)
             if not point_added and (credited is None or c == credited):
-                agent.bank.add_sample(k, step.before, True)
+                agent.bank.add_sample(k, step.before, True, history=rule)
                 point_added = True
         elif step.classes_before[k] > thr:
-            agent.bank.add_sample(k, step.before, False)
+            agent.bank.add_sample(k, step.before, False, history=rule)
     if point_added and not agent.config.explain_every_reward:
         return
     for g in rewarded:  # the first rewarded goal without a C-Node of this policy

@@ -125,7 +125,14 @@ it explains every rewarded goal by a C-Node of the policy that reached it (``exp
 goes to the C-Node of the most active rewarded goal, and a rewarded goal without a C-Node
 of that policy gets one, so that a goal rewarded beside another has C-Nodes for the
 values and returns to choose by, and a goal nearer the mission learns the states where a
-co-rewarded goal's C-Node is the more active.
+co-rewarded goal's C-Node is the more active. Its P-Nodes' confidence counts an antipoint
+as a miss only where the class predicted the state inside (``confidence``,
+``MethodConfig.confidence_by_prediction``, the ``"predicted"`` rule of
+:meth:`~emdb_kg.perception.bank.ClassifierBank.add_sample`): the reference counts every
+antipoint, so a C-Node whose policy is often tried, and fails, just beside its class's
+border (toggling one turn away from a door) keeps a confidence near its share of points
+however well its class reads those states, and top-down discovery never makes its P-Node
+the goal that would pull the right policy there.
 
 **Transfer.** A memory carried into a new task keeps its nodes, but its values are
 estimated again from the new task's trials: the evidence starts empty and the carried

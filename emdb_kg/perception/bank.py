@@ -86,6 +86,8 @@ _MIN_CAPACITY = 4
 _STATE_VERSION = 3
 """2: the model's state is one entry, ``"model"``; 1 had the torch MLP's keys at the top."""
 _V1_MODEL_KEYS = ("layers", "adam_m", "adam_v", "adam_steps", "class_generators")
+PNODE_RULES = ("pnode", "predicted")
+"""The P-Node confidence rules :meth:`ClassifierBank.add_sample` knows by name."""
 
 
 class ClassifierBank:
@@ -427,9 +429,12 @@ class ClassifierBank:
         """Store a point (``label`` True) or an antipoint (False) of class k.
 
         ``history`` says what the sample appends to k's confidence window: by
-        default (``"pnode"``) the P-Node rule below; True or False to append
-        that outcome (a goal's class judges its own successes); None for
-        nothing (a seed sample).
+        default (``"pnode"``) the P-Node rule below; ``"predicted"`` the same
+        rule, except that an antipoint the class predicted at or below
+        ``antipoint_threshold`` appends nothing (it read the state as outside
+        already, so it is no miss; ``lifelong``'s ``confidence``); True or False
+        to append that outcome (a goal's class judges its own successes); None
+        for nothing (a seed sample).
 
         Appends to k's confidence history, stores the sample in k's FIFO
         (except an antipoint k rejects outright, see the module docstring) and
@@ -444,6 +449,8 @@ class ClassifierBank:
         states, single = self._as_states(x)
         if not single:
             raise ValueError("add_sample takes one state")
+        if isinstance(history, str) and history not in PNODE_RULES:
+            raise ValueError(f"add_sample's history must be one of {PNODE_RULES}: {history!r}")
         has_points = bool(self._has_points[k]) or label
         has_antipoints = bool(self._has_antipoints[k]) or not label
         both = has_points and has_antipoints
@@ -452,6 +459,9 @@ class ClassifierBank:
         # confidence: a point while the class already has antipoints
         if history == "pnode":
             self._push_history(k, label and bool(self._has_antipoints[k]))
+        elif history == "predicted":  # an antipoint the class already reads outside is no miss
+            if label or z is None or z > self._z_antipoint:
+                self._push_history(k, label and bool(self._has_antipoints[k]))
         elif history is not None:
             self._push_history(k, bool(history))
         rejected = z is None or z < self._z_floor  # its activation is 0
