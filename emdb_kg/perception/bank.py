@@ -457,10 +457,8 @@ class ClassifierBank:
         # the prediction, compared on the logit (see raw_logits)
         z = self._logit_one(k, states) if both else None
         # confidence: a point while the class already has antipoints
-        if history == "pnode":
-            self._push_history(k, label and bool(self._has_antipoints[k]))
-        elif history == "predicted":  # an antipoint the class already reads outside is no miss
-            if label or z is None or z > self._z_antipoint:
+        if history in PNODE_RULES:  # "predicted": an antipoint read outside is no miss
+            if history == "pnode" or label or z is None or z > self._z_antipoint:
                 self._push_history(k, label and bool(self._has_antipoints[k]))
         elif history is not None:
             self._push_history(k, bool(history))
