@@ -9,7 +9,12 @@ CPU time spent inside the world's ``reset`` and ``step`` taken out). The second 
 the method costs: a world's reset is paid once an episode, so a method whose episodes are
 shorter pays more of it per iteration (in DoorKey a reset costs about as much as four
 iterations of the agent). The runs are the same seeds the benchmarks use, shorter: the
-fruit shop's first ``--trials`` trials, DoorKey-5x5's first ``--episodes``.
+fruit shop's first ``--trials`` trials, DoorKey-5x5's first ``--episodes``; or, with
+``--steps``, DoorKey-5x5 for the benchmark's budget of environment steps (metered as
+``emdb-kg benchmark`` meters it), so that both methods are timed over the same budget: a
+method that learns in fewer iterations does its training in fewer of them, and over the
+first episodes alone it pays more of it per iteration (``--trials 750 --steps 30000``:
+the fruit shop's reproduction and DoorKey's benchmark, whole).
 
 ``--methods`` adds other presets to the comparison (``only-explain`` and the other
 ``only-*`` presets: each of ``lifelong``'s mechanisms alone, to see which one costs what);
@@ -36,6 +41,7 @@ from emdb_kg.config import preset
 from emdb_kg.machine import cpu_name
 from emdb_kg.perception.bank import ClassifierBank
 from emdb_kg.runs.experiments import run_one
+from emdb_kg.runs.metering import Meter, MeteredWorld
 from emdb_kg.runs.worlds import make_world
 
 
@@ -105,17 +111,28 @@ def _memory_size(result: Any) -> dict[str, int]:
     }
 
 
-def _timed(method: str, world_name: str, trials: int) -> dict[str, float]:
+def _timed(method: str, world_name: str, trials: int, budget: int = 0) -> dict[str, float]:
     """CPU seconds of the run, of the world within it and of the training within it, the
-    iterations, and what the memory holds at the end (:func:`_memory_size`)."""
+    iterations, and what the memory holds at the end (:func:`_memory_size`). With a
+    ``budget``, the run lasts that many environment steps (``trials`` being then the most
+    it may last), as a benchmark's run does."""
     world = _TimedWorld(make_world(world_name, trials=trials))
+    agent_world: Any = world
+    stop = None
+    if budget:
+        meter = Meter(budget)
+        agent_world = MeteredWorld(world, meter)
+
+        def stop(_record: object) -> bool:
+            return meter.spent
+
     # the earlier runs' garbage (their memories' object graphs) is collected now, not by
     # a collection that happens to fall inside this run: runs of one seed allocate alike,
     # so such a collection would land in the same method's run in every repeat
     gc.collect()
     with _TrainingClock() as training:
         start = time.process_time()
-        result = run_one(preset(method), 0, trials=trials, world=world)
+        result = run_one(preset(method), 0, trials=trials, world=agent_world, stop=stop)
         seconds = time.process_time() - start
     return {
         "run": seconds,
@@ -131,6 +148,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--trials", type=int, default=400, help="fruit-shop trials per run")
     parser.add_argument("--episodes", type=int, default=800, help="DoorKey episodes per run")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=0,
+        help="DoorKey runs for this budget of environment steps instead of --episodes",
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument(
         "--methods",
@@ -144,8 +167,13 @@ def main() -> None:
     torch.set_num_threads(1)
     worlds: dict[str, Callable[[str], dict[str, float]]] = {
         "fruit shop": lambda m: _timed(m, "fruit-shop", args.trials),
-        "DoorKey-5x5": lambda m: _timed(m, "minigrid:MiniGrid-DoorKey-5x5-v0", args.episodes),
     }
+    doorkey = "minigrid:MiniGrid-DoorKey-5x5-v0"
+    if args.steps:
+        budget = args.steps
+        worlds[f"DoorKey {budget // 1000}k"] = lambda m: _timed(m, doorkey, budget, budget)
+    else:
+        worlds["DoorKey-5x5"] = lambda m: _timed(m, doorkey, args.episodes)
     print(f"CPU: {cpu_name()}; best of {args.repeats} alternating runs, CPU ms per iteration")
     print(
         f"{'world':<14} {'measured':<12}"
