@@ -24,13 +24,19 @@ points and learning scale with them, and how many training events (a class train
 the run met: a class trains when its prediction disagrees with a label, so a method's
 training per iteration follows what its runs live, not only its code.
 
-Run: ``python bench/lifelong_bench.py`` (about three minutes on one core).
+A method's cost per iteration follows what its run lives (how many classes it makes, how
+often they err), so one seed's ratio is one trajectory's: ``--seeds 0,1,2`` times each
+seed so (the best of its repeats), and prints the ratios' mean over the seeds with their
+range.
+
+Run: ``python bench/lifelong_bench.py`` (about three minutes on one core, a seed).
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import statistics
 import time
 from collections.abc import Callable
 from typing import Any
@@ -111,7 +117,9 @@ def _memory_size(result: Any) -> dict[str, int]:
     }
 
 
-def _timed(method: str, world_name: str, trials: int, budget: int = 0) -> dict[str, float]:
+def _timed(
+    method: str, world_name: str, trials: int, seed: int = 0, budget: int = 0
+) -> dict[str, float]:
     """CPU seconds of the run, of the world within it and of the training within it, the
     iterations, and what the memory holds at the end (:func:`_memory_size`). With a
     ``budget``, the run lasts that many environment steps (``trials`` being then the most
@@ -132,7 +140,7 @@ def _timed(method: str, world_name: str, trials: int, budget: int = 0) -> dict[s
     gc.collect()
     with _TrainingClock() as training:
         start = time.process_time()
-        result = run_one(preset(method), 0, trials=trials, world=agent_world, stop=stop)
+        result = run_one(preset(method), seed, trials=trials, world=agent_world, stop=stop)
         seconds = time.process_time() - start
     return {
         "run": seconds,
@@ -156,6 +164,11 @@ def main() -> None:
     )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument(
+        "--seeds",
+        default="0",
+        help="comma-separated seeds; ratios are per seed, then their mean (and range)",
+    )
+    parser.add_argument(
         "--methods",
         default="lifelong",
         help="comma-separated presets to time against combined (default: lifelong)",
@@ -165,20 +178,25 @@ def main() -> None:
     for method in methods:
         preset(method)  # an unknown name fails here, before any run
     torch.set_num_threads(1)
-    worlds: dict[str, Callable[[str], dict[str, float]]] = {
-        "fruit shop": lambda m: _timed(m, "fruit-shop", args.trials),
+    seeds = [int(s) for s in args.seeds.split(",")]
+    worlds: dict[str, Callable[[str, int], dict[str, float]]] = {
+        "fruit shop": lambda m, s: _timed(m, "fruit-shop", args.trials, s),
     }
     doorkey = "minigrid:MiniGrid-DoorKey-5x5-v0"
     if args.steps:
         budget = args.steps
-        worlds[f"DoorKey {budget // 1000}k"] = lambda m: _timed(m, doorkey, budget, budget)
+        worlds[f"DoorKey {budget // 1000}k"] = lambda m, s: _timed(m, doorkey, budget, s, budget)
     else:
-        worlds["DoorKey-5x5"] = lambda m: _timed(m, doorkey, args.episodes)
-    print(f"CPU: {cpu_name()}; best of {args.repeats} alternating runs, CPU ms per iteration")
+        worlds["DoorKey-5x5"] = lambda m, s: _timed(m, doorkey, args.episodes, s)
+    print(
+        f"CPU: {cpu_name()}; seeds {args.seeds}, best of {args.repeats} alternating runs of"
+        " each, CPU ms per iteration (the mean over the seeds), ratios per seed, their mean"
+        " (and range)"
+    )
     print(
         f"{'world':<14} {'measured':<12}"
         + "".join(f" {m:>13}" for m in methods)
-        + "".join(f" {m + '/c':>15}" for m in methods[1:])
+        + "".join(f" {m + '/c':>17}" for m in methods[1:])
     )
     parts = (
         ("run", "whole run"),
@@ -186,40 +204,47 @@ def main() -> None:
         ("training", "  training"),
         ("rest", "  the rest"),
     )
-    held: dict[str, dict[str, dict[str, float]]] = {}
+    held: dict[str, dict[tuple[int, str], dict[str, float]]] = {}
     for name, run in worlds.items():
-        best = {m: {part: float("inf") for part, _ in parts} for m in methods}
         held[name] = {}
-        for _ in range(args.repeats):
-            for method, times in best.items():
-                got = run(method)
-                held[name][method] = got
-                per = 1e3 / max(1.0, got["iterations"])
-                agent = got["run"] - got["world"]
-                measured = {
-                    "run": got["run"],
-                    "agent": agent,
-                    "training": got["training"],
-                    "rest": agent - got["training"],
-                }
-                for part, seconds in measured.items():  # each part's best run on its own
-                    times[part] = min(times[part], seconds * per)
+        bests = []  # per seed: method -> part -> its best ms per iteration
+        for seed in seeds:
+            best = {m: {part: float("inf") for part, _ in parts} for m in methods}
+            for _ in range(args.repeats):
+                for method, times in best.items():
+                    got = run(method, seed)
+                    held[name][seed, method] = got
+                    per = 1e3 / max(1.0, got["iterations"])
+                    agent = got["run"] - got["world"]
+                    measured = {
+                        "run": got["run"],
+                        "agent": agent,
+                        "training": got["training"],
+                        "rest": agent - got["training"],
+                    }
+                    for part, seconds in measured.items():  # each part's best run on its own
+                        times[part] = min(times[part], seconds * per)
+            bests.append(best)
         for part, label in parts:
-            row = f"{name:<14} {label:<12}" + "".join(f" {best[m][part]:>13.3f}" for m in methods)
-            base = best["combined"][part]
-            print(row + "".join(f" {best[m][part] / base:>15.2f}" for m in methods[1:]))
+            ms = [statistics.fmean(b[m][part] for b in bests) for m in methods]
+            row = f"{name:<14} {label:<12}" + "".join(f" {v:>13.3f}" for v in ms)
+            for m in methods[1:]:
+                ratios = [b[m][part] / b["combined"][part] for b in bests]
+                spread = f" ({min(ratios):.2f}-{max(ratios):.2f})" if len(ratios) > 1 else ""
+                row += f" {statistics.fmean(ratios):>5.2f}{spread:>12}"
+            print(row)
     print()
     print("what each run holds at its end, and its training events (the same in every repeat)")
     print(
-        f"{'world':<14} {'method':<14} {'iterations':>10} {'goals':>6}"
+        f"{'world':<14} {'seed':>4} {'method':<14} {'iterations':>10} {'goals':>6}"
         f" {'C-Nodes':>8} {'classes':>8} {'events':>7} {'per 1k its':>10}"
     )
     for name, runs in held.items():
-        for method in methods:
-            got = runs[method]
+        for (seed, method), got in runs.items():
             print(
-                f"{name:<14} {method:<14} {int(got['iterations']):>10} {int(got['goals']):>6}"
-                f" {int(got['cnodes']):>8} {int(got['classes']):>8} {int(got['events']):>7}"
+                f"{name:<14} {seed:>4} {method:<14} {int(got['iterations']):>10}"
+                f" {int(got['goals']):>6} {int(got['cnodes']):>8} {int(got['classes']):>8}"
+                f" {int(got['events']):>7}"
                 f" {1e3 * got['events'] / max(1.0, got['iterations']):>10.1f}"
             )
 
