@@ -126,6 +126,16 @@ class MethodConfig:
     reads those states as outside, and top-down discovery never makes its P-Node a goal
     (``lifelong``'s ``confidence``; ``docs/results/holding/``)."""
 
+    skip_contradicted_training: bool = False
+    """A sample that disagrees with its class's prediction marks the class for training
+    only if the class's FIFO does not hold the same state with the other label (the
+    reference trains on every disagreement). A class holding both labels of one state
+    reads it near 0.5, which disagrees with every later sample of it, so it trains on
+    each one and never learns more from it: in DoorKey the effect goal "Agent turned",
+    whose states after a turn look like those after any other step, and C-Nodes seeded by
+    a reward that the state does not decide (``lifelong``'s ``contradiction``;
+    ``ClassifierBank.add_sample``)."""
+
     # --- transfer
     hold_carried_inputs: bool = False
     """In a memory carried into a new task, every class it brings reads (and learns from)
@@ -195,12 +205,21 @@ class MethodConfig:
 VALUE_MECHANISMS = ("links", "satisfied", "fade", "exploit", "returns")
 """The mechanisms ``lifelong`` adds to ``combined`` that are switches of ValueConfig."""
 
-LIFELONG_MECHANISMS = (*VALUE_MECHANISMS, "chains", "explain", "confidence", "held", "meaning")
+LIFELONG_MECHANISMS = (
+    *VALUE_MECHANISMS,
+    "chains",
+    "explain",
+    "confidence",
+    "contradiction",
+    "held",
+    "meaning",
+)
 """Every mechanism ``lifelong`` adds to ``combined``: the value switches, ``chains``
 (top-down discovery's chains of any depth; ``combined`` keeps the paper's depth 1),
 ``explain`` (every rewarded goal explained: the point to the most active rewarded goal's
 C-Node, a C-Node for a rewarded goal the executed policy has none for), ``confidence``
-(a P-Node's confidence misses only the antipoints its class predicted inside), ``held`` (a
+(a P-Node's confidence misses only the antipoints its class predicted inside),
+``contradiction`` (a class does not train on a state its FIFO holds with both labels), ``held`` (a
 carried memory's classes read what their old task never varied at its old value) and
 ``meaning`` (a carried memory's top-down goals keep the class they were carried with);
 only a run from a carried memory is changed by the last two."""
@@ -208,7 +227,7 @@ only a run from a carried memory is changed by the last two."""
 
 def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
     """``combined`` with ``mechanisms`` of ``lifelong``'s on (value switches, ``chains``,
-    ``explain``, ``confidence``, ``held``, ``meaning``)."""
+    ``explain``, ``confidence``, ``contradiction``, ``held``, ``meaning``)."""
     switches = {m: True for m in mechanisms if m in VALUE_MECHANISMS}
     depth = None if "chains" in mechanisms else TopDownConfig().max_chain_depth
     return MethodConfig(
@@ -217,6 +236,7 @@ def _with_mechanisms(name: str, mechanisms: tuple[str, ...]) -> MethodConfig:
         internal_effectance=TopDownConfig(max_chain_depth=depth),
         explain_every_reward="explain" in mechanisms,
         confidence_by_prediction="confidence" in mechanisms,
+        skip_contradicted_training="contradiction" in mechanisms,
         hold_carried_inputs="held" in mechanisms,
         keep_carried_meanings="meaning" in mechanisms,
     )

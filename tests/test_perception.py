@@ -781,3 +781,52 @@ def test_predicted_rule_skips_a_well_read_antipoint_and_unknown_rules_raise() ->
     bank = ClassifierBank()
     with pytest.raises(ValueError, match="history"):
         bank.add_sample(bank.add_class(), np.zeros(10), True, history="pnodes")
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    samples=st.lists(st.tuples(st.integers(0, 3), st.booleans()), min_size=1, max_size=60),
+    seed=st.integers(0, 2**16),
+)
+def test_skip_contradicted_marks_all_but_the_states_held_with_the_other_label(
+    samples: list[tuple[int, bool]], seed: int
+) -> None:
+    """With ``skip_contradicted``, a sample marks its class exactly when the reference's rule
+    would and its FIFO does not hold the same state with the other label; everything else
+    (FIFO, confidence) is the same. Four states, so contradictions are common; no training,
+    so the two banks' predictions stay equal."""
+    states = np.random.default_rng(seed).random((4, 10), dtype=np.float32)
+    banks = [ClassifierBank(PerceptionConfig(buffer_size=16), seed=seed) for _ in range(2)]
+    for bank in banks:
+        bank.add_class()
+    reference, skipping = banks
+    for index, label in samples:
+        marked = reference.add_sample(0, states[index], label)
+        skipped = skipping.add_sample(0, states[index], label, skip_contradicted=True)
+        held, labels = skipping.samples(0)
+        other = np.any(np.all(held == states[index], axis=1) & (labels != label))
+        assert skipped == (marked and not other)
+        np.testing.assert_array_equal(held, reference.samples(0)[0])
+        assert skipping.confidence_of(0) == reference.confidence_of(0)
+
+
+def test_a_class_fitted_to_both_labels_of_a_state_keeps_disagreeing_there() -> None:
+    """Why the skip: a class trained on one state with both labels reads it near 0.5, so
+    the reference's rule marks it again on every later sample of that state, with or without
+    training; with the skip those samples mark nothing, and a new state still does."""
+    bank = ClassifierBank(seed=0)
+    k = bank.add_class()
+    state = np.full(10, 0.5, np.float32)
+    beside = state + np.float32(1e-3)  # a state of its own, read as the first is
+    for _ in range(20):
+        bank.add_sample(k, state, True)
+        bank.add_sample(k, state, False)
+        bank.train_pending()
+    assert 0.2 < float(bank.raw_predict(state)[k]) < 0.8
+    assert bank.add_sample(k, state, False) and bank.add_sample(k, state, True)
+    bank.train_pending()
+    assert not bank.add_sample(k, state, False, skip_contradicted=True)
+    assert not bank.add_sample(k, state, True, skip_contradicted=True)
+    assert bank.pending == []
+    assert float(bank.raw_predict(beside)[k]) > 0.2
+    assert bank.add_sample(k, beside, False, skip_contradicted=True)

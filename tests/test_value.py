@@ -606,6 +606,7 @@ def _as_combined(config: MethodConfig) -> MethodConfig:
         internal_effectance=preset("combined").internal_effectance,
         explain_every_reward=False,
         confidence_by_prediction=False,
+        skip_contradicted_training=False,
         hold_carried_inputs=False,
         keep_carried_meanings=False,
     )
@@ -623,18 +624,20 @@ def test_the_paper_presets_have_no_value_mechanism_and_lifelong_has_all() -> Non
     assert all(getattr(lifelong.value, m) for m in VALUE_MECHANISMS)
     assert lifelong.internal_effectance.max_chain_depth is None
     assert lifelong.explain_every_reward and lifelong.hold_carried_inputs
-    assert lifelong.confidence_by_prediction
+    assert lifelong.confidence_by_prediction and lifelong.skip_contradicted_training
     assert lifelong.keep_carried_meanings
     assert combined.internal_effectance.max_chain_depth == 1
     assert not any(preset(name).explain_every_reward for name in PAPER_METHODS)
     assert not any(preset(name).hold_carried_inputs for name in PAPER_METHODS)
     assert not any(preset(name).confidence_by_prediction for name in PAPER_METHODS)
+    assert not any(preset(name).skip_contradicted_training for name in PAPER_METHODS)
     assert not any(preset(name).keep_carried_meanings for name in PAPER_METHODS)
     for name, config in ABLATIONS.items():
         switches = [getattr(config.value, m) for m in VALUE_MECHANISMS]
         switches.append(config.internal_effectance.max_chain_depth is None)
         switches.append(config.explain_every_reward)
         switches.append(config.confidence_by_prediction)
+        switches.append(config.skip_contradicted_training)
         switches.append(config.hold_carried_inputs)
         switches.append(config.keep_carried_meanings)
         assert sum(switches) == 1, name

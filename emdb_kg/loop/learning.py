@@ -119,11 +119,13 @@ def _update_goal_class(agent: Agent, g: int, step: Step, rewarded: bool) -> None
         return  # the effect was already there: nothing to learn
     k = int(view.goal_class[g])
     predicted = float(step.classes_after[k])
+    skip = cfg.skip_contradicted_training
     if rewarded:
-        agent.bank.add_sample(k, step.after, True, history=predicted > cfg.goal_hit_threshold)
+        hit = predicted > cfg.goal_hit_threshold
+        agent.bank.add_sample(k, step.after, True, history=hit, skip_contradicted=skip)
     elif predicted > cfg.activation_threshold:
         miss = False if predicted > cfg.goal_miss_threshold else None
-        agent.bank.add_sample(k, step.after, False, history=miss)
+        agent.bank.add_sample(k, step.after, False, history=miss, skip_contradicted=skip)
 
 
 def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[str, bool]) -> None:
@@ -142,6 +144,7 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
     explained: set[int] = set()
     point_added = False
     rule = "predicted" if agent.config.confidence_by_prediction else "pnode"
+    skip = agent.config.skip_contradicted_training
     for c in mine:
         g, p = int(view.cnode_goal[c]), int(view.cnode_pnode[c])
         if step.goals_before[g] <= thr:
@@ -150,10 +153,10 @@ def _points(agent: Agent, step: Step, rewarded: list[int], drive_rewards: dict[s
         if g in rewarded:
             explained.add(g)
             if not point_added and (credited is None or c == credited):
-                agent.bank.add_sample(k, step.before, True, history=rule)
+                agent.bank.add_sample(k, step.before, True, history=rule, skip_contradicted=skip)
                 point_added = True
         elif step.classes_before[k] > thr:
-            agent.bank.add_sample(k, step.before, False, history=rule)
+            agent.bank.add_sample(k, step.before, False, history=rule, skip_contradicted=skip)
     if point_added and not agent.config.explain_every_reward:
         return
     for g in rewarded:  # the first rewarded goal without a C-Node of this policy

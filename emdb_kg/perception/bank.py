@@ -424,7 +424,13 @@ class ClassifierBank:
 
     # ------------------------------------------------------------ samples
     def add_sample(
-        self, k: int, x: Any, label: bool, *, history: bool | str | None = "pnode"
+        self,
+        k: int,
+        x: Any,
+        label: bool,
+        *,
+        history: bool | str | None = "pnode",
+        skip_contradicted: bool = False,
     ) -> bool:
         """Store a point (``label`` True) or an antipoint (False) of class k.
 
@@ -441,7 +447,12 @@ class ClassifierBank:
         marks k for :meth:`train_pending` when k has both points and antipoints
         and its network's prediction, taken before storing, disagrees with the
         label (a point below ``point_threshold``, an antipoint above
-        ``antipoint_threshold``). Does not train. Returns whether k was marked.
+        ``antipoint_threshold``). With ``skip_contradicted``, a disagreeing sample
+        whose state k's FIFO also holds with the other label marks nothing: no
+        training can part a state from itself, and a class fitted to both labels
+        of one state sits near 0.5 there, so without the skip every later sample of
+        that state would train it again (``lifelong``'s ``contradiction``). Does
+        not train. Returns whether k was marked.
         """
         k = self._check(k)
         label = bool(label)
@@ -469,9 +480,17 @@ class ClassifierBank:
         if z is None:
             return False
         disagrees = z < self._z_point if label else z > self._z_antipoint
+        if disagrees and skip_contradicted and self._holds_other_label(k, states[0], label):
+            return False
         if disagrees:
             self._pending.add(k)
         return disagrees
+
+    def _holds_other_label(self, k: int, x: np.ndarray, label: bool) -> bool:
+        """Whether k's FIFO holds state ``x`` with the label other than ``label``."""
+        n = int(self._buf_n[k])  # a ring fills its slots from 0: slots [0, n) are held
+        other = (self._buf_y[k, :n] > 0.5) != label
+        return bool(np.any(other & np.all(self._buf_x[k, :n] == x, axis=1)))
 
     def hold_unvaried_inputs(self) -> np.ndarray:
         """From now on, every class the bank has reads, and learns from, each state with the
