@@ -38,6 +38,7 @@ import argparse
 import gc
 import statistics
 import time
+from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
@@ -78,21 +79,21 @@ class _TimedWorld:
         return self._clocked(self.world.step, *args, **kwargs)
 
 
-class _TrainingClock:
+class TrainingClock:
     """While entered, ``ClassifierBank.train_pending`` adds its CPU time to ``seconds`` and
-    the classes it trained to ``events`` (the bank is built inside the run, so its class
-    is what can be clocked); the method is put back on exit."""
+    the classes it trained to ``events`` (per class; the bank is built inside the run, so
+    its class is what can be clocked); the method is put back on exit."""
 
-    def __enter__(self) -> _TrainingClock:
+    def __enter__(self) -> TrainingClock:
         self.seconds = 0.0
-        self.events = 0
+        self.events: Counter[int] = Counter()
         self._original = original = ClassifierBank.train_pending
 
         def clocked(bank: ClassifierBank, *args: Any, **kwargs: Any) -> Any:
             start = time.process_time()
             try:
                 trained = original(bank, *args, **kwargs)
-                self.events += len(trained)
+                self.events.update(trained)
                 return trained
             finally:
                 self.seconds += time.process_time() - start
@@ -138,7 +139,7 @@ def _timed(
     # a collection that happens to fall inside this run: runs of one seed allocate alike,
     # so such a collection would land in the same method's run in every repeat
     gc.collect()
-    with _TrainingClock() as training:
+    with TrainingClock() as training:
         start = time.process_time()
         result = run_one(preset(method), seed, trials=trials, world=agent_world, stop=stop)
         seconds = time.process_time() - start
@@ -146,7 +147,7 @@ def _timed(
         "run": seconds,
         "world": world.seconds,
         "training": training.seconds,
-        "events": training.events,
+        "events": sum(training.events.values()),
         "iterations": sum(r.iterations for r in result.trials),
         **_memory_size(result),
     }

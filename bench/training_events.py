@@ -19,7 +19,9 @@ Run: ``python bench/training_events.py --world minigrid:MiniGrid-DoorKey-5x5-v0 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import Counter, defaultdict
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -31,6 +33,9 @@ from emdb_kg.runs.experiments import run_one
 from emdb_kg.runs.metering import Meter, MeteredWorld
 from emdb_kg.runs.worlds import make_world
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from lifelong_bench import TrainingClock
+
 _NODES = """PREFIX emdb: <https://w3id.org/emdb-kg/ontology#>
 PREFIX rdfs: <http://www.w3.org/2000/01/rdf-schema#>
 SELECT ?node ?type ?k ?label WHERE {
@@ -39,27 +44,18 @@ SELECT ?node ?type ?k ?label WHERE {
 }"""
 
 
-class _Tally:
-    """While entered, counts the bank's samples, training marks and training events per
-    class (``ClassifierBank`` is built inside the run, so its class is what is patched)."""
-
-    def __init__(self) -> None:
-        self.events: Counter[int] = Counter()
-        self.late: Counter[int] = Counter()
-        self.samples: Counter[tuple[int, bool]] = Counter()
-        self.marked: Counter[tuple[int, bool]] = Counter()
-        self.second_half = False
+class _Tally(TrainingClock):
+    """While entered, counts the training events per class (:class:`TrainingClock`), and
+    the bank's samples and training marks per class and label (``add_sample`` patched as
+    the clock patches ``train_pending``); :meth:`mark_half` splits the events at the run's
+    half."""
 
     def __enter__(self) -> _Tally:
-        self._train, self._add = ClassifierBank.train_pending, ClassifierBank.add_sample
-        train, add = self._train, self._add
-
-        def train_pending(bank: ClassifierBank, *args: Any, **kwargs: Any) -> list[int]:
-            trained = train(bank, *args, **kwargs)
-            self.events.update(trained)
-            if self.second_half:
-                self.late.update(trained)
-            return trained
+        super().__enter__()
+        self.samples: Counter[tuple[int, bool]] = Counter()
+        self.marked: Counter[tuple[int, bool]] = Counter()
+        self._at_half: Counter[int] | None = None
+        self._add = add = ClassifierBank.add_sample
 
         def add_sample(bank: ClassifierBank, k: int, x: Any, label: bool, **kwargs: Any) -> bool:
             marked = add(bank, k, x, label, **kwargs)
@@ -67,13 +63,22 @@ class _Tally:
             self.marked[k, bool(label)] += int(marked)
             return marked
 
-        ClassifierBank.train_pending = train_pending  # type: ignore[method-assign,assignment]
         ClassifierBank.add_sample = add_sample  # type: ignore[method-assign,assignment]
         return self
 
     def __exit__(self, *exc: object) -> None:
-        ClassifierBank.train_pending = self._train  # type: ignore[method-assign]
         ClassifierBank.add_sample = self._add  # type: ignore[method-assign]
+        super().__exit__(*exc)
+
+    def mark_half(self) -> None:
+        """The run's second half starts now (the first call counts)."""
+        if self._at_half is None:
+            self._at_half = self.events.copy()
+
+    @property
+    def late(self) -> Counter[int]:
+        """The training events per class since :meth:`mark_half` (none before it)."""
+        return self.events - self._at_half if self._at_half is not None else Counter()
 
 
 def _fifo(bank: ClassifierBank, k: int) -> str:
@@ -109,13 +114,15 @@ def main() -> None:
     with _Tally() as tally:
 
         def stop(_record: object) -> bool:
-            """After each trial: which half the run is in; the budget's end."""
+            """After each trial: whether the second half began; the budget's end."""
             nonlocal ended
             ended += 1
             if meter is None:
-                tally.second_half = ended >= args.trials // 2
+                if ended >= args.trials // 2:
+                    tally.mark_half()
                 return False
-            tally.second_half = meter.charged > args.steps // 2
+            if meter.charged > args.steps // 2:
+                tally.mark_half()
             return meter.spent
 
         result = run_one(preset(args.method), args.seed, trials=trials, world=world, stop=stop)

@@ -14,8 +14,8 @@ training_events = bench_module("training_events")
 def test_the_tally_counts_samples_marks_and_trainings_per_class_and_then_lets_go() -> None:
     """Two classes: class 0 gets a point and two antipoints at the point's state (the first
     sample has nothing to disagree with; the second and third disagree with a class that
-    reads every state near 0.5 untrained), class 1 a point only. One training pass trains
-    class 0 alone; after the block the bank's methods are its own again."""
+    reads every state near 0.5 untrained), class 1 a point only. One training pass, in the
+    second half, trains class 0 alone; after the block the bank's methods are its own again."""
     add, train = ClassifierBank.add_sample, ClassifierBank.train_pending
     bank = ClassifierBank(seed=0)
     k0, k1 = bank.add_class(), bank.add_class()
@@ -25,7 +25,7 @@ def test_the_tally_counts_samples_marks_and_trainings_per_class_and_then_lets_go
         bank.add_sample(k0, state, False)
         bank.add_sample(k0, state, False, skip_contradicted=True)
         bank.add_sample(k1, state, True)
-        tally.second_half = True
+        tally.mark_half()
         trained = bank.train_pending()
     assert trained == [k0]
     assert tally.samples == {(k0, True): 1, (k0, False): 2, (k1, True): 1}
