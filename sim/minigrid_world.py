@@ -76,7 +76,9 @@ grid's size, so that tasks of different sizes also read a cell's step alike;
 **make_kwargs)`` from Python. :meth:`MiniGridWorld.optimum` is the fewest policy steps to success
 from the reset state (breadth-first search over the world's policies on a copy
 of the env), :meth:`MiniGridWorld.optimum_primitive` the fewest primitive
-steps.
+steps. Either is asked before the episode's first step (a layout whose answer the world
+remembers may be asked at any time): the env is copied for the search only when the
+answer is not known, since copying it costs more than a reset.
 """
 
 from __future__ import annotations
@@ -419,7 +421,9 @@ class MiniGridWorld:
         self._seed = EnvSeed(self.env, self.label)
         self._oracle: OrderedDict[str, dict[str, int | None]] = OrderedDict()
         self._start: tuple[str, _Search | None] | None = None
-        self._kinds = {"primitive"} if actions == "primitive" else {"policy", "primitive"}
+        """The reset's layout key and, once a search needed it, the copy of its env."""
+        self._stepped = False
+        """Whether the env stepped since the reset (its reset state is then gone)."""
 
     # ------------------------------------------------------------ perception
 
@@ -457,9 +461,8 @@ class MiniGridWorld:
         """A new layout (the env seeded at the first one)."""
         self._seed.reset()
         env: Any = self.env.unwrapped
-        key = str(env.hash(size=32))
-        known = self._oracle.get(key, {})
-        self._start = (key, None if self._kinds <= known.keys() else _Search(env))
+        self._start = (str(env.hash(size=32)), None)
+        self._stepped = False
         self.last_primitive_steps = 0
         return TrialStart(self._perceive(), {"success": 0.0})
 
@@ -468,6 +471,7 @@ class MiniGridWorld:
         if not 0 <= policy < len(self.policy_names):
             raise ConfigError(f"{self.label}: no policy number {policy}")
         plan = self._plans[policy](self.env.unwrapped)
+        self._stepped = True
         steps, reward, terminated, truncated = _execute(plan, self.env.step)
         self.last_primitive_steps = steps
         success = terminated and reward > 0.0
@@ -498,7 +502,12 @@ class MiniGridWorld:
         self._oracle.move_to_end(key)
         if kind not in entry:
             if search is None:
-                raise ConfigError("internal: the oracle lost its reset state")
+                if self._stepped:
+                    raise ConfigError(
+                        f"{self.label}: ask for the optimum before the episode's first step"
+                    )
+                search = _Search(self.env.unwrapped)  # the env is still in its reset state
+                self._start = (key, search)
             if kind == "primitive":
                 limit = int(getattr(self.env.unwrapped, "max_steps", self.trial_length))
                 entry[kind] = search.fewest(self._search_plans(search.env), limit)

@@ -237,6 +237,50 @@ def test_leaving_drop_out_of_the_primitive_search_keeps_the_optimum() -> None:
         assert full is not None and world.optimum_primitive() == full
 
 
+def test_the_oracle_copies_the_env_only_for_an_answer_it_does_not_know(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A reset copies nothing; the first question about a layout copies the env once, a
+    layout seen again is answered from memory (before or after a step), and a question the
+    world cannot answer once the reset state is gone is a one-line error."""
+    import sim.minigrid_world as module
+
+    copies = []
+    search = module._Search
+
+    def counted(env: object) -> module._Search:
+        copies.append(env)
+        return search(env)
+
+    monkeypatch.setattr(module, "_Search", counted)
+    world = _seeded("doorkey-5x5", seed=3)
+    world.reset(1, missions=ALL)
+    assert copies == []
+    first = world.optimum()
+    assert len(copies) == 1 and world.optimum_primitive() is not None and len(copies) == 1
+    layouts = {str(world.env.unwrapped.hash(size=32)): first}
+    world.step(0)
+    assert world.optimum() == first and len(copies) == 1
+    for trial in range(2, 40):
+        world.reset(trial, missions=ALL)
+        key = str(world.env.unwrapped.hash(size=32))
+        before = len(copies)
+        answer = world.optimum()
+        assert len(copies) == before + (key not in layouts)
+        assert layouts.setdefault(key, answer) == answer
+    assert len(layouts) < 38  # some layout came back, and was answered without a copy
+    # the policy optimum of every layout so far is known, the primitive one of trial 1's only
+    trial = 40
+    while True:  # a layout not seen yet: after a step, neither answer can be given
+        world.reset(trial, missions=ALL)
+        if str(world.env.unwrapped.hash(size=32)) not in layouts:
+            break
+        trial += 1
+    world.step(0)
+    with pytest.raises(ConfigError, match="before the episode's first step"):
+        world.optimum()
+
+
 def test_tasks_with_the_same_objects_perceive_and_act_alike() -> None:
     """Unlock perceiving key, door and goal has DoorKey's values and policies; the goal it
     lacks reads 0, its macro does nothing, and its own sub-goals stay Unlock's."""
