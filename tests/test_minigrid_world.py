@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -237,6 +238,11 @@ def test_leaving_drop_out_of_the_primitive_search_keeps_the_optimum() -> None:
         assert full is not None and world.optimum_primitive() == full
 
 
+def _layout_key(world: MiniGridWorld) -> str:
+    env: Any = world.env.unwrapped
+    return str(env.hash(size=32))
+
+
 def test_the_oracle_copies_the_env_only_for_an_answer_it_does_not_know(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -258,12 +264,12 @@ def test_the_oracle_copies_the_env_only_for_an_answer_it_does_not_know(
     assert copies == []
     first = world.optimum()
     assert len(copies) == 1 and world.optimum_primitive() is not None and len(copies) == 1
-    layouts = {str(world.env.unwrapped.hash(size=32)): first}
+    layouts = {_layout_key(world): first}
     world.step(0)
     assert world.optimum() == first and len(copies) == 1
     for trial in range(2, 40):
         world.reset(trial, missions=ALL)
-        key = str(world.env.unwrapped.hash(size=32))
+        key = _layout_key(world)
         before = len(copies)
         answer = world.optimum()
         assert len(copies) == before + (key not in layouts)
@@ -273,7 +279,7 @@ def test_the_oracle_copies_the_env_only_for_an_answer_it_does_not_know(
     trial = 40
     while True:  # a layout not seen yet: after a step, neither answer can be given
         world.reset(trial, missions=ALL)
-        if str(world.env.unwrapped.hash(size=32)) not in layouts:
+        if _layout_key(world) not in layouts:
             break
         trial += 1
     world.step(0)
