@@ -169,6 +169,17 @@ def _make(env_id: str, kwargs: dict[str, Any]) -> gym.Env[Any, Any]:
         raise ConfigError(f"gymnasium cannot make {env_id!r}: {exc}") from exc
 
 
+def _without_images(env: Any) -> Callable[[int], Any]:
+    """The step of a bare MiniGrid env (one :func:`_make` built) that no longer renders the
+    agent's view after each step and reset: the world perceives the env's state, never its
+    image observations, and rendering them costs more than the step itself. The wrappers
+    ``gymnasium.make`` adds check a reset before a step and the first reset's and step's
+    outputs (the first reset has run); the state moves alike without them."""
+    env.gen_obs = lambda *args, **kwargs: None
+    step: Callable[[int], Any] = env.step
+    return step
+
+
 def _find(grid: Any, kind: str) -> Cell | None:
     """The first cell (row by row) holding an object of type ``kind``."""
     for index, obj in enumerate(grid.grid):
@@ -373,6 +384,11 @@ class MiniGridWorld:
         self.name = _UNSAFE.sub("_", env_id) + ("-primitive" if actions == "primitive" else "")
         self.label = env_id + (" (primitive actions)" if actions == "primitive" else "")
         self.env.reset(seed=0)  # a first layout shows which objects the task holds
+        self._step_env: Callable[[int], Any] = self.env.step
+        """What a primitive step goes through: the env as given, or, for an env made here
+        from its id, the bare env without its images (:func:`_without_images`)."""
+        if isinstance(env, str):
+            self._step_env = _without_images(unwrapped)
         grid = unwrapped.grid
         self.present = tuple(k for k in OBJECTS if _find(grid, k) is not None)
         """The object kinds the env holds."""
@@ -472,7 +488,7 @@ class MiniGridWorld:
             raise ConfigError(f"{self.label}: no policy number {policy}")
         plan = self._plans[policy](self.env.unwrapped)
         self._stepped = True
-        steps, reward, terminated, truncated = _execute(plan, self.env.step)
+        steps, reward, terminated, truncated = _execute(plan, self._step_env)
         self.last_primitive_steps = steps
         success = terminated and reward > 0.0
         return StepOutcome(

@@ -238,6 +238,43 @@ def test_leaving_drop_out_of_the_primitive_search_keeps_the_optimum() -> None:
         assert full is not None and world.optimum_primitive() == full
 
 
+def test_a_world_made_from_an_id_steps_without_images_and_moves_alike(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A world that made its env from an id never renders the env's image observation; a
+    world given an env steps it through its wrappers (each of them sees every primitive
+    step, and the env renders its images); both perceive the same states along a plan."""
+    import gymnasium as gym
+    from minigrid.minigrid_env import MiniGridEnv
+
+    class Counted(gym.Wrapper[Any, Any, Any, Any]):
+        steps = 0
+
+        def step(self, action: Any) -> Any:
+            Counted.steps += 1
+            return self.env.step(action)
+
+    made = _seeded("doorkey-5x5", seed=5)
+    given = MiniGridWorld(Counted(gym.make(DOORKEY)))
+    given.seed(np.random.SeedSequence(5))
+    renders = [0]
+    render = MiniGridEnv.gen_obs
+
+    def counted(env: Any) -> Any:
+        renders[0] += 1
+        return render(env)
+
+    monkeypatch.setattr(MiniGridEnv, "gen_obs", counted)
+    plan = [int(p) for p in np.random.default_rng(2).integers(len(made.policy_names), size=120)]
+    seen_made = _rollout(made, plan, 1)
+    assert renders == [0]
+    seen_given = _rollout(given, plan, 1)
+    assert len(seen_made) == len(seen_given)
+    assert all(np.array_equal(a, b) for a, b in zip(seen_made, seen_given, strict=True))
+    assert Counted.steps > 0
+    assert renders == [Counted.steps + len(seen_given) - len(plan)]  # each step and reset
+
+
 def _layout_key(world: MiniGridWorld) -> str:
     env: Any = world.env.unwrapped
     return str(env.hash(size=32))
