@@ -29,6 +29,12 @@ often they err), so one seed's ratio is one trajectory's: ``--seeds 0,1,2`` time
 seed so (the best of its repeats), and prints the ratios' mean over the seeds with their
 range.
 
+``--value-module`` splits the rest of ``lifelong``'s iteration in two: the value module
+(:data:`VALUE_METHODS`: what the choice reads of it, and its bookkeeping) and the others
+(the paper's loop over the memory the method learns), so that what its mechanisms cost
+stands beside what the larger memory costs; its clock adds a few calls an iteration to
+the runs of a method that has the module, so the headline rows are best read without it.
+
 Run: ``python bench/lifelong_bench.py`` (about three minutes on one core, a seed).
 """
 
@@ -45,6 +51,8 @@ from typing import Any
 import torch
 
 from emdb_kg.config import preset
+from emdb_kg.loop.agent import Agent
+from emdb_kg.loop.value import GoalValues
 from emdb_kg.machine import cpu_name
 from emdb_kg.perception.bank import ClassifierBank
 from emdb_kg.runs.experiments import run_one
@@ -79,30 +87,74 @@ class _TimedWorld:
         return self._clocked(self.world.step, *args, **kwargs)
 
 
-class TrainingClock:
-    """While entered, ``ClassifierBank.train_pending`` adds its CPU time to ``seconds`` and
-    the classes it trained to ``events`` (per class; the bank is built inside the run, so
-    its class is what can be clocked); the method is put back on exit."""
+class CPUClock:
+    """While entered, each of ``methods`` ((class, name) pairs) adds the CPU time of its
+    calls to ``seconds`` (a call made inside another clocked call counts once, in the
+    outer one); :meth:`record` sees each call's result. The methods are put back on exit.
+    The runs build their objects inside, so their classes are what can be clocked."""
 
-    def __enter__(self) -> TrainingClock:
+    def __init__(self, methods: list[tuple[type, str]]) -> None:
+        self.methods = methods
+
+    def record(self, result: Any) -> None:
+        """What a subclass counts of a clocked call's result (nothing here)."""
+
+    def __enter__(self) -> CPUClock:
         self.seconds = 0.0
-        self.events: Counter[int] = Counter()
-        self._original = original = ClassifierBank.train_pending
-
-        def clocked(bank: ClassifierBank, *args: Any, **kwargs: Any) -> Any:
-            start = time.process_time()
-            try:
-                trained = original(bank, *args, **kwargs)
-                self.events.update(trained)
-                return trained
-            finally:
-                self.seconds += time.process_time() - start
-
-        ClassifierBank.train_pending = clocked  # type: ignore[method-assign,assignment]
+        self._depth = 0
+        self._originals = [(owner, name, getattr(owner, name)) for owner, name in self.methods]
+        for owner, name, original in self._originals:
+            setattr(owner, name, self._clocked(original))
         return self
 
+    def _clocked(self, original: Callable[..., Any]) -> Callable[..., Any]:
+        def clocked(*args: Any, **kwargs: Any) -> Any:
+            if self._depth:
+                return original(*args, **kwargs)
+            self._depth += 1
+            start = time.process_time()
+            try:
+                result = original(*args, **kwargs)
+                self.record(result)
+                return result
+            finally:
+                self.seconds += time.process_time() - start
+                self._depth -= 1
+
+        return clocked
+
     def __exit__(self, *exc: object) -> None:
-        ClassifierBank.train_pending = self._original  # type: ignore[method-assign]
+        for owner, name, original in self._originals:
+            setattr(owner, name, original)
+
+
+class TrainingClock(CPUClock):
+    """While entered, ``ClassifierBank.train_pending`` adds its CPU time to ``seconds`` and
+    the classes it trained to ``events`` (per class)."""
+
+    def __init__(self) -> None:
+        super().__init__([(ClassifierBank, "train_pending")])
+
+    def __enter__(self) -> TrainingClock:
+        self.events: Counter[int] = Counter()
+        super().__enter__()
+        return self
+
+    def record(self, result: Any) -> None:
+        self.events.update(result)
+
+
+VALUE_METHODS: list[tuple[type, str]] = [
+    (Agent, "valued_goal_activations"),
+    *(
+        (GoalValues, name)
+        for name in ("needed_classes", "exploiting", "best_by_return", "observe", "end_trial")
+    ),
+    (GoalValues, "write"),
+]
+"""Where the lifelong method's value module runs: the valued activations the choice reads
+(their walk down the links, gates, factors and measured links), its exploitation and
+returns, its bookkeeping after each step and trial, and its writes at the run's end."""
 
 
 def _memory_size(result: Any) -> dict[str, int]:
@@ -119,12 +171,18 @@ def _memory_size(result: Any) -> dict[str, int]:
 
 
 def _timed(
-    method: str, world_name: str, trials: int, seed: int = 0, budget: int = 0
+    method: str,
+    world_name: str,
+    trials: int,
+    seed: int = 0,
+    budget: int = 0,
+    value_module: bool = False,
 ) -> dict[str, float]:
-    """CPU seconds of the run, of the world within it and of the training within it, the
-    iterations, and what the memory holds at the end (:func:`_memory_size`). With a
-    ``budget``, the run lasts that many environment steps (``trials`` being then the most
-    it may last), as a benchmark's run does."""
+    """CPU seconds of the run, of the world within it and of the training within it (and,
+    with ``value_module``, of the value module, :data:`VALUE_METHODS`), the iterations,
+    and what the memory holds at the end (:func:`_memory_size`). With a ``budget``, the run
+    lasts that many environment steps (``trials`` being then the most it may last), as a
+    benchmark's run does."""
     world = _TimedWorld(make_world(world_name, trials=trials))
     agent_world: Any = world
     stop = None
@@ -139,7 +197,7 @@ def _timed(
     # a collection that happens to fall inside this run: runs of one seed allocate alike,
     # so such a collection would land in the same method's run in every repeat
     gc.collect()
-    with TrainingClock() as training:
+    with TrainingClock() as training, CPUClock(VALUE_METHODS if value_module else []) as value:
         start = time.process_time()
         result = run_one(preset(method), seed, trials=trials, world=agent_world, stop=stop)
         seconds = time.process_time() - start
@@ -147,6 +205,7 @@ def _timed(
         "run": seconds,
         "world": world.seconds,
         "training": training.seconds,
+        "value": value.seconds,
         "events": sum(training.events.values()),
         "iterations": sum(r.iterations for r in result.trials),
         **_memory_size(result),
@@ -170,6 +229,12 @@ def main() -> None:
         help="comma-separated seeds; ratios are per seed, then their mean (and range)",
     )
     parser.add_argument(
+        "--value-module",
+        action="store_true",
+        help="also time the value module within the rest (its clock adds a few calls an"
+        " iteration to the methods that have one)",
+    )
+    parser.add_argument(
         "--methods",
         default="lifelong",
         help="comma-separated presets to time against combined (default: lifelong)",
@@ -180,15 +245,18 @@ def main() -> None:
         preset(method)  # an unknown name fails here, before any run
     torch.set_num_threads(1)
     seeds = [int(s) for s in args.seeds.split(",")]
+    split = bool(args.value_module)
     worlds: dict[str, Callable[[str, int], dict[str, float]]] = {
-        "fruit shop": lambda m, s: _timed(m, "fruit-shop", args.trials, s),
+        "fruit shop": lambda m, s: _timed(m, "fruit-shop", args.trials, s, 0, split),
     }
     doorkey = "minigrid:MiniGrid-DoorKey-5x5-v0"
     if args.steps:
         budget = args.steps
-        worlds[f"DoorKey {budget // 1000}k"] = lambda m, s: _timed(m, doorkey, budget, s, budget)
+        worlds[f"DoorKey {budget // 1000}k"] = lambda m, s: _timed(
+            m, doorkey, budget, s, budget, split
+        )
     else:
-        worlds["DoorKey-5x5"] = lambda m, s: _timed(m, doorkey, args.episodes, s)
+        worlds["DoorKey-5x5"] = lambda m, s: _timed(m, doorkey, args.episodes, s, 0, split)
     print(
         f"CPU: {cpu_name()}; seeds {args.seeds}, best of {args.repeats} alternating runs of"
         " each, CPU ms per iteration (the mean over the seeds), ratios per seed, their mean"
@@ -204,6 +272,7 @@ def main() -> None:
         ("agent", "agent alone"),
         ("training", "  training"),
         ("rest", "  the rest"),
+        *((("value", "    value"), ("others", "    others")) if split else ()),
     )
     held: dict[str, dict[tuple[int, str], dict[str, float]]] = {}
     for name, run in worlds.items():
@@ -222,14 +291,19 @@ def main() -> None:
                         "agent": agent,
                         "training": got["training"],
                         "rest": agent - got["training"],
+                        "value": got["value"],
+                        "others": agent - got["training"] - got["value"],
                     }
-                    for part, seconds in measured.items():  # each part's best run on its own
-                        times[part] = min(times[part], seconds * per)
+                    for part, _ in parts:  # each part's best run on its own
+                        times[part] = min(times[part], measured[part] * per)
             bests.append(best)
         for part, label in parts:
             ms = [statistics.fmean(b[m][part] for b in bests) for m in methods]
             row = f"{name:<14} {label:<12}" + "".join(f" {v:>13.3f}" for v in ms)
             for m in methods[1:]:
+                if not all(b["combined"][part] for b in bests):  # combined has no value module
+                    row += f" {'-':>17}"
+                    continue
                 ratios = [b[m][part] / b["combined"][part] for b in bests]
                 spread = f" ({min(ratios):.2f}-{max(ratios):.2f})" if len(ratios) > 1 else ""
                 row += f" {statistics.fmean(ratios):>5.2f}{spread:>12}"

@@ -1,0 +1,45 @@
+"""The cost benchmark's clocks (``bench/lifelong_bench.py``): what they count, and that they
+let go of what they patched."""
+
+from __future__ import annotations
+
+import time
+
+from tests.helpers import bench_module
+
+lifelong_bench = bench_module("lifelong_bench")
+
+
+class _Busy:
+    """Two methods that burn CPU time, one calling the other."""
+
+    def inner(self, seconds: float) -> int:
+        end = time.process_time() + seconds
+        while time.process_time() < end:
+            pass
+        return 1
+
+    def outer(self, seconds: float) -> int:
+        return self.inner(seconds) + self.inner(seconds)
+
+
+def test_a_clock_counts_a_nested_call_once_and_puts_the_methods_back() -> None:
+    """Clocking both methods counts the outer call's time once (its two inner calls fall
+    inside it), sees each outer result, and restores both methods on exit."""
+    inner, outer = _Busy.inner, _Busy.outer
+    seen: list[int] = []
+
+    class Recording(lifelong_bench.CPUClock):
+        def record(self, result: object) -> None:
+            seen.append(int(result))
+
+    busy = _Busy()
+    with Recording([(_Busy, "outer"), (_Busy, "inner")]) as clock:
+        assert busy.outer(0.02) == 2
+        busy.inner(0.01)
+    assert seen == [2, 1]  # the outer call's result and the lone inner call's: no nested ones
+    assert 0.05 <= clock.seconds < 1.0  # the busy loops, a little more
+    assert _Busy.inner is inner and _Busy.outer is outer
+    with lifelong_bench.CPUClock([]) as idle:
+        busy.outer(0.01)
+    assert idle.seconds == 0.0
