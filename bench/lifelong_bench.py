@@ -5,16 +5,15 @@ For each world it runs ``combined`` and ``lifelong`` in turn, ``--repeats`` time
 (``time.process_time``, which another process's load moves less than the wall clock) and
 its iterations (policy steps). It prints, per world, the best CPU milliseconds per
 iteration of each method and their ratio, twice: the whole run, and the agent alone (the
-CPU time spent inside the world's ``reset`` and ``step`` taken out). The second is what
-the method costs: a world's reset is paid once an episode, so a method whose episodes are
-shorter pays more of it per iteration (in DoorKey a reset costs about as much as four
-iterations of the agent). The runs are the same seeds the benchmarks use, shorter: the
-fruit shop's first ``--trials`` trials, DoorKey-5x5's first ``--episodes``; or, with
-``--steps``, DoorKey-5x5 for the benchmark's budget of environment steps (metered as
-``emdb-kg benchmark`` meters it), so that both methods are timed over the same budget: a
-method that learns in fewer iterations does its training in fewer of them, and over the
-first episodes alone it pays more of it per iteration (``--trials 750 --steps 30000``:
-the fruit shop's reproduction and DoorKey's benchmark, whole).
+CPU time spent inside the world's ``reset`` and ``step``, and in its oracle, taken out).
+The second is what the method costs: a world's reset is paid once an episode, so a method
+whose episodes are shorter pays more of it per iteration. The runs are the same seeds the
+benchmarks use, shorter: the fruit shop's first ``--trials`` trials, DoorKey-5x5's first
+``--episodes``; or, with ``--steps``, DoorKey-5x5 for the benchmark's budget of environment
+steps (metered as ``emdb-kg benchmark`` meters it), so that both methods are timed over the
+same budget: a method that learns in fewer iterations does its training in fewer of them,
+and over the first episodes alone it pays more of it per iteration (``--trials 750 --steps
+30000``: the fruit shop's reproduction and DoorKey's benchmark, whole).
 
 ``--methods`` adds other presets to the comparison (``only-explain`` and the other
 ``only-*`` presets: each of ``lifelong``'s mechanisms alone, to see which one costs what);
@@ -61,8 +60,11 @@ from emdb_kg.runs.worlds import make_world
 
 
 class _TimedWorld:
-    """A world whose ``reset`` and ``step`` add their CPU time to ``seconds``; everything
-    else is the wrapped world's."""
+    """A world whose ``reset`` and ``step``, and its oracle (``optimum``, ``optimum_primitive``,
+    where it has one: what a run records beside the agent's steps), add their CPU time to
+    ``seconds``; everything else is the wrapped world's."""
+
+    _ORACLE = ("optimum", "optimum_primitive")
 
     def __init__(self, world: Any) -> None:
         self.world = world
@@ -71,7 +73,10 @@ class _TimedWorld:
     def __getattr__(self, name: str) -> Any:
         if name == "world":
             raise AttributeError(name)
-        return getattr(self.world, name)
+        found = getattr(self.world, name)
+        if name in self._ORACLE:
+            return lambda: self._clocked(found)
+        return found
 
     def _clocked(self, call: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
         start = time.process_time()

@@ -43,3 +43,20 @@ def test_a_clock_counts_a_nested_call_once_and_puts_the_methods_back() -> None:
     with lifelong_bench.CPUClock([]) as idle:
         busy.outer(0.01)
     assert idle.seconds == 0.0
+
+
+def test_the_timed_world_clocks_its_oracle_and_lacks_what_the_world_lacks() -> None:
+    """The oracle's answers pass through, their time counts as the world's; a world without
+    an oracle still reads as one without it (the agent asks with ``getattr``)."""
+
+    class Oracle:
+        label = "oracle"
+
+        def optimum(self) -> int:
+            _Busy().inner(0.01)
+            return 3
+
+    timed = lifelong_bench._TimedWorld(Oracle())
+    assert timed.optimum() == 3 and timed.seconds >= 0.01 and timed.label == "oracle"
+    assert getattr(timed, "optimum_primitive", None) is None
+    assert getattr(lifelong_bench._TimedWorld(object()), "optimum", None) is None
