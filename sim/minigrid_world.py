@@ -295,11 +295,20 @@ class _Search:
     """Breadth-first search over a world's policies on a copy of its env (the oracle)."""
 
     def __init__(self, env: Any) -> None:
-        self.env = copy.deepcopy(env)
+        # the spaces and the spec are shared, not copied: the search steps the env and
+        # reads its state, never its spaces (a third of the copy's cost)
+        shared = (
+            getattr(env, name, None) for name in ("observation_space", "action_space", "spec")
+        )
+        self.env = copy.deepcopy(env, {id(o): o for o in shared if o is not None})
         self.env.render_mode = None
         self.env.max_steps = 1 << 30  # the search has its own limit
         self.env.gen_obs = lambda *args, **kwargs: None  # the search reads the state, not images
-        self.doors = [o for o in self.env.grid.grid if o is not None and o.type == "door"]
+        cells = self.env.grid.grid
+        self.doors = [o for o in cells if o is not None and o.type == "door"]
+        self.open_cells = [i for i, o in enumerate(cells) if o is None or o.type != "wall"]
+        """The cells without a wall: a step never moves, makes or takes a wall, so only
+        these can hold an object that moves, and a snapshot looks at them alone."""
         self.start = self.snapshot()
 
     def snapshot(self) -> _Snapshot:
@@ -307,7 +316,7 @@ class _Search:
         cells = list(env.grid.grid)
         doors = tuple((bool(d.is_open), bool(d.is_locked)) for d in self.doors)
         movable = tuple(
-            (i, id(o)) for i, o in enumerate(cells) if o is not None and o.type != "wall"
+            (i, id(o)) for i in self.open_cells if (o := cells[i]) is not None and o.type != "wall"
         )
         position, direction = _position(env), int(env.agent_dir)
         key = (position, direction, id(env.carrying), doors, movable)
