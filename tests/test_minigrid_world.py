@@ -275,6 +275,28 @@ def test_a_world_made_from_an_id_steps_without_images_and_moves_alike(
     assert renders == [Counted.steps + len(seen_given) - len(plan)]  # each step and reset
 
 
+@pytest.mark.parametrize("name", ["doorkey-5x5-primitive", "unlock"])
+def test_no_step_moves_a_wall_so_the_oracle_may_skip_their_cells(name: str) -> None:
+    """The oracle's snapshots look only at the cells without a wall at the reset
+    (``_Search.open_cells``): along random primitive and macro steps, through resets, the
+    walls stay where they were."""
+    world = _seeded(name, seed=6)
+    rng = np.random.default_rng(1)
+
+    def walls() -> set[int]:
+        env: Any = world.env.unwrapped
+        return {i for i, o in enumerate(env.grid.grid) if o is not None and o.type == "wall"}
+
+    for trial in range(1, 16):
+        world.reset(trial, missions=ALL)
+        at_reset = walls()
+        for _ in range(40):
+            outcome = world.step(int(rng.integers(len(world.policy_names))))
+            assert walls() == at_reset
+            if outcome.terminal or outcome.truncated:
+                break
+
+
 def _layout_key(world: MiniGridWorld) -> str:
     env: Any = world.env.unwrapped
     return str(env.hash(size=32))
