@@ -1,5 +1,5 @@
-"""The cost benchmark's clocks (``bench/lifelong_bench.py``): what they count, and that they
-let go of what they patched."""
+"""The cost benchmarks' clocks and counts (``bench/lifelong_bench.py``,
+``bench/oracle_cost.py``): what they count, and that the clocks let go of what they patched."""
 
 from __future__ import annotations
 
@@ -60,3 +60,12 @@ def test_the_timed_world_clocks_its_oracle_and_lacks_what_the_world_lacks() -> N
     assert timed.optimum() == 3 and timed.seconds >= 0.01 and timed.label == "oracle"
     assert getattr(timed, "optimum_primitive", None) is None
     assert getattr(lifelong_bench._TimedWorld(object()), "optimum", None) is None
+
+
+def test_the_oracle_cost_counts_resets_answers_and_distinct_starts() -> None:
+    """Over a few DoorKey episodes the oracle's answers and the resets take some CPU time,
+    and no more distinct reset states are counted than episodes were begun."""
+    oracle_cost = bench_module("oracle_cost")
+    got = oracle_cost.measure("minigrid:MiniGrid-DoorKey-5x5-v0", 6)
+    assert got["oracle"] > 0.0 and got["reset"] > 0.0
+    assert 1 <= got["starts"] <= 6
