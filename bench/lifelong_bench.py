@@ -26,7 +26,9 @@ training per iteration follows what its runs live, not only its code.
 A method's cost per iteration follows what its run lives (how many classes it makes, how
 often they err), so one seed's ratio is one trajectory's: ``--seeds 0,1,2`` times each
 seed so (the best of its repeats), and prints the ratios' mean over the seeds with their
-range.
+range. The last row, per trial, is the whole run's CPU milliseconds per trial (an episode in
+DoorKey): a method whose trials take fewer iterations pays less per trial for what it
+spends per iteration.
 
 ``--value-module`` splits the rest of ``lifelong``'s iteration in two: the value module
 (:data:`VALUE_METHODS`: what the choice reads of it, and its bookkeeping) and the others
@@ -213,6 +215,7 @@ def _timed(
         "value": value.seconds,
         "events": sum(training.events.values()),
         "iterations": sum(r.iterations for r in result.trials),
+        "trials": len(result.trials),
         **_memory_size(result),
     }
 
@@ -264,7 +267,8 @@ def main() -> None:
         worlds["DoorKey-5x5"] = lambda m, s: _timed(m, doorkey, args.episodes, s, 0, split)
     print(
         f"CPU: {cpu_name()}; seeds {args.seeds}, best of {args.repeats} alternating runs of"
-        " each, CPU ms per iteration (the mean over the seeds), ratios per seed, their mean"
+        " each, CPU ms per iteration (per trial in the last row; the mean over the seeds), ratios"
+        " per seed, their mean"
         " (and range)"
     )
     print(
@@ -278,11 +282,12 @@ def main() -> None:
         ("training", "  training"),
         ("rest", "  the rest"),
         *((("value", "    value"), ("others", "    others")) if split else ()),
+        ("trial", "per trial"),
     )
     held: dict[str, dict[tuple[int, str], dict[str, float]]] = {}
     for name, run in worlds.items():
         held[name] = {}
-        bests = []  # per seed: method -> part -> its best ms per iteration
+        bests = []  # per seed: method -> part -> its best ms per iteration (or trial)
         for seed in seeds:
             best = {m: {part: float("inf") for part, _ in parts} for m in methods}
             for _ in range(args.repeats):
@@ -291,7 +296,7 @@ def main() -> None:
                     held[name][seed, method] = got
                     per = 1e3 / max(1.0, got["iterations"])
                     agent = got["run"] - got["world"]
-                    measured = {
+                    measured = {  # ms per iteration, but the last: ms per trial (episode)
                         "run": got["run"],
                         "agent": agent,
                         "training": got["training"],
@@ -299,8 +304,10 @@ def main() -> None:
                         "value": got["value"],
                         "others": agent - got["training"] - got["value"],
                     }
+                    measured = {part: seconds * per for part, seconds in measured.items()}
+                    measured["trial"] = 1e3 * got["run"] / max(1, got["trials"])
                     for part, _ in parts:  # each part's best run on its own
-                        times[part] = min(times[part], measured[part] * per)
+                        times[part] = min(times[part], measured[part])
             bests.append(best)
         for part, label in parts:
             ms = [statistics.fmean(b[m][part] for b in bests) for m in methods]
