@@ -296,7 +296,7 @@ class _Search:
 
     def __init__(self, env: Any) -> None:
         # the spaces and the spec are shared, not copied: the search steps the env and
-        # reads its state, never its spaces (a third of the copy's cost)
+        # reads its state, never its spaces (whose copies cost about half the grid's)
         shared = (
             getattr(env, name, None) for name in ("observation_space", "action_space", "spec")
         )
