@@ -97,24 +97,26 @@ class _TimedWorld:
 class CPUClock:
     """While entered, each of ``methods`` ((class, name) pairs) adds the CPU time of its
     calls to ``seconds`` (a call made inside another clocked call counts once, in the
-    outer one); :meth:`record` sees each call's result. The methods are put back on exit.
-    The runs build their objects inside, so their classes are what can be clocked."""
+    outer one); :meth:`record` sees each outermost call, its arguments and its result. The
+    methods are put back on exit. The runs build their objects inside, so their classes
+    are what can be clocked."""
 
     def __init__(self, methods: list[tuple[type, str]]) -> None:
         self.methods = methods
 
-    def record(self, result: Any) -> None:
-        """What a subclass counts of a clocked call's result (nothing here)."""
+    def record(self, name: str, args: tuple[Any, ...], result: Any) -> None:
+        """What a subclass counts of a clocked call to method ``name`` (nothing here);
+        ``args`` are its positional arguments, the instance first."""
 
     def __enter__(self) -> CPUClock:
         self.seconds = 0.0
         self._depth = 0
         self._originals = [(owner, name, getattr(owner, name)) for owner, name in self.methods]
         for owner, name, original in self._originals:
-            setattr(owner, name, self._clocked(original))
+            setattr(owner, name, self._clocked(name, original))
         return self
 
-    def _clocked(self, original: Callable[..., Any]) -> Callable[..., Any]:
+    def _clocked(self, name: str, original: Callable[..., Any]) -> Callable[..., Any]:
         def clocked(*args: Any, **kwargs: Any) -> Any:
             if self._depth:
                 return original(*args, **kwargs)
@@ -122,7 +124,7 @@ class CPUClock:
             start = time.process_time()
             try:
                 result = original(*args, **kwargs)
-                self.record(result)
+                self.record(name, args, result)
                 return result
             finally:
                 self.seconds += time.process_time() - start
@@ -137,18 +139,20 @@ class CPUClock:
 
 class TrainingClock(CPUClock):
     """While entered, ``ClassifierBank.train_pending`` adds its CPU time to ``seconds`` and
-    the classes it trained to ``events`` (per class)."""
+    the classes it trained to ``events`` (per class); ``also`` clocks further methods
+    beside it, for a subclass to count."""
 
-    def __init__(self) -> None:
-        super().__init__([(ClassifierBank, "train_pending")])
+    def __init__(self, also: list[tuple[type, str]] | None = None) -> None:
+        super().__init__([(ClassifierBank, "train_pending"), *(also or [])])
 
     def __enter__(self) -> TrainingClock:
         self.events: Counter[int] = Counter()
         super().__enter__()
         return self
 
-    def record(self, result: Any) -> None:
-        self.events.update(result)
+    def record(self, name: str, args: tuple[Any, ...], result: Any) -> None:
+        if name == "train_pending":
+            self.events.update(result)
 
 
 VALUE_METHODS: list[tuple[type, str]] = [

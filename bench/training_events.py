@@ -46,29 +46,26 @@ SELECT ?node ?type ?k ?label WHERE {
 
 class _Tally(TrainingClock):
     """While entered, counts the training events per class (:class:`TrainingClock`), and
-    the bank's samples and training marks per class and label (``add_sample`` patched as
-    the clock patches ``train_pending``); :meth:`mark_half` splits the events at the run's
-    half."""
+    the bank's samples and training marks per class and label (``add_sample`` clocked
+    beside ``train_pending``); :meth:`mark_half` splits the events at the run's half."""
+
+    def __init__(self) -> None:
+        super().__init__(also=[(ClassifierBank, "add_sample")])
 
     def __enter__(self) -> _Tally:
-        super().__enter__()
         self.samples: Counter[tuple[int, bool]] = Counter()
         self.marked: Counter[tuple[int, bool]] = Counter()
         self._at_half: Counter[int] | None = None
-        self._add = add = ClassifierBank.add_sample
-
-        def add_sample(bank: ClassifierBank, k: int, x: Any, label: bool, **kwargs: Any) -> bool:
-            marked = add(bank, k, x, label, **kwargs)
-            self.samples[k, bool(label)] += 1
-            self.marked[k, bool(label)] += int(marked)
-            return marked
-
-        ClassifierBank.add_sample = add_sample  # type: ignore[method-assign,assignment]
+        super().__enter__()
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        ClassifierBank.add_sample = self._add  # type: ignore[method-assign]
-        super().__exit__(*exc)
+    def record(self, name: str, args: tuple[Any, ...], result: Any) -> None:
+        if name == "add_sample":  # (bank, k, x, label)
+            k, label = int(args[1]), bool(args[3])
+            self.samples[k, label] += 1
+            self.marked[k, label] += int(result)
+        else:
+            super().record(name, args, result)
 
     def mark_half(self) -> None:
         """The run's second half starts now (the first call counts)."""

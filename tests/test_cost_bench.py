@@ -28,9 +28,12 @@ def test_a_clock_counts_a_nested_call_once_and_puts_the_methods_back() -> None:
     inside it), sees each outer result, and restores both methods on exit."""
     inner, outer = _Busy.inner, _Busy.outer
     seen: list[int] = []
+    names: list[str] = []
 
     class Recording(lifelong_bench.CPUClock):
-        def record(self, result: object) -> None:
+        def record(self, name: str, args: tuple[object, ...], result: object) -> None:
+            assert isinstance(args[0], _Busy)
+            names.append(name)
             seen.append(int(result))
 
     busy = _Busy()
@@ -38,6 +41,7 @@ def test_a_clock_counts_a_nested_call_once_and_puts_the_methods_back() -> None:
         assert busy.outer(0.02) == 2
         busy.inner(0.01)
     assert seen == [2, 1]  # the outer call's result and the lone inner call's: no nested ones
+    assert names == ["outer", "inner"]
     assert 0.05 <= clock.seconds < 1.0  # the busy loops, a little more
     assert _Busy.inner is inner and _Busy.outer is outer
     with lifelong_bench.CPUClock([]) as idle:
